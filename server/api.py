@@ -36,6 +36,7 @@ from robot_description import (
 )
 from robot_description.urdf import parameters_digest
 from server import __version__, joint_loop, motor_sizing, setpoints
+from server.gait_repair import RepairSettings, repair_gait
 from server.gait_spec import GaitSpec, default_gait
 from server.solver import MAX_RATE_HZ, MIN_RATE_HZ, GaitSolution, solve_gait
 
@@ -48,6 +49,10 @@ MAX_SETPOINT_ROWS = 650_000
 # No number of a table-top biped's parameter table comes near this (the largest is the
 # motor's no-load speed, 8780 rpm); beyond it the mesh and dynamics code overflow.
 MAX_TABLE_MAGNITUDE = 1e6
+# The repair solves thousands of walks: one request may search for at most this long.
+MAX_REPAIR_ITERATIONS = 40
+MAX_REPAIR_RATE_HZ = 200.0
+MAX_REPAIR_DURATION_S = 64.0
 
 XML_MEDIA_TYPE = "application/xml"
 STL_MEDIA_TYPE = "model/stl"
@@ -144,6 +149,28 @@ _LOOP_WALK_RATE_HZ = 200.0
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class RepairRequest(_Strict):
+    """Body of `POST /api/gait/repair`: the walk to repair and how far it may move."""
+
+    robot: RobotTable | None = None
+    gait: GaitSpec | None = None
+    rate_hz: float = Field(default=100.0, ge=MIN_RATE_HZ, le=MAX_REPAIR_RATE_HZ)
+    bound_deg: float = Field(default=RepairSettings.bound_deg, ge=0.0, le=45.0)
+    trunk_bound_deg: float = Field(default=RepairSettings.trunk_bound_deg, ge=0.0, le=45.0)
+    max_iterations: int = Field(
+        default=RepairSettings.max_iterations, ge=1, le=MAX_REPAIR_ITERATIONS
+    )
+
+    @model_validator(mode="after")
+    def _bounded_work(self) -> RepairRequest:
+        if _gait_duration_s(self.gait) > MAX_REPAIR_DURATION_S:
+            raise ValueError(
+                f"gait: a {_gait_duration_s(self.gait):g} s walk is longer than the "
+                f"{MAX_REPAIR_DURATION_S:g} s one repair may search"
+            )
+        return self
 
 
 class GainsBody(_Strict):
@@ -575,6 +602,27 @@ def create_app(scene_port: int | None = None) -> FastAPI:
             request.robot or default_parameters(), request.gait or default_gait(), request.rate_hz
         )
         return NumpyJSONResponse(solution.to_json_dict())
+
+    @app.post("/api/gait/repair", response_class=NumpyJSONResponse, responses=_REFUSALS)
+    def gait_repair(request: RepairRequest | None = None) -> NumpyJSONResponse:
+        """Move the critical-point angles within the bounds to maximise the minimum ZMP margin.
+
+        Slow (about a second per iteration): the panel's "Make it stable" shows progress
+        and can be cancelled; this endpoint answers when the search ends.
+        """
+        request = request or RepairRequest()
+        settings = RepairSettings(
+            bound_deg=request.bound_deg,
+            trunk_bound_deg=request.trunk_bound_deg,
+            max_iterations=request.max_iterations,
+        )
+        result = repair_gait(
+            request.robot or default_parameters(),
+            request.gait or default_gait(),
+            settings,
+            rate_hz=request.rate_hz,
+        )
+        return NumpyJSONResponse(result.to_json_dict())
 
     @app.post("/api/motor-sizing", response_class=NumpyJSONResponse, responses=_REFUSALS)
     def motor_sizing_run(request: GaitRequest | None = None) -> NumpyJSONResponse:

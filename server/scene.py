@@ -40,6 +40,7 @@ from robot_description.urdf import parameters_digest
 from server import joint_loop, motor_sizing, setpoints
 from server.errors import GaitError
 from server.gait_spec import GaitSpec, default_gait, gait_from_dict
+from server.repair_panel import RepairPanel
 from server.solver import GaitSolution, solve_gait
 
 SCENE_RATE_HZ = 100.0
@@ -147,6 +148,7 @@ class RobotView:
         self.show_forces = False
         self._polygon_key: tuple | None = None
         self._frame = 0
+        self._before: list[Any] = []
 
     def load_robot(self, params: RobotParameters) -> None:
         if self.urdf is not None:
@@ -170,6 +172,37 @@ class RobotView:
         points = np.concatenate([zmp, np.full((len(zmp), 1), 0.001)], axis=1)
         segments = np.stack([points[:-1], points[1:]], axis=1)
         self.scene.add_line_segments("/zmp_path", segments, colors=(200, 120, 120), thickness=0.002)
+
+    def show_before(self, solution: GaitSolution | None) -> None:
+        """The walk before a repair, in grey: its ZMP path and its support polygons' outlines."""
+        for handle in self._before:
+            handle.remove()
+        self._before = []
+        if solution is None:
+            return
+        zmp = solution.zmp[:: max(1, len(solution.zmp) // 800)]
+        points = np.concatenate([zmp, np.full((len(zmp), 1), 0.0012)], axis=1)
+        outlines, seen = [], set()
+        for polygon in solution.support_polygon:
+            if id(polygon) in seen or len(polygon) < 2:
+                continue
+            seen.add(id(polygon))
+            ring = np.concatenate([polygon, np.full((len(polygon), 1), 0.0012)], axis=1)
+            outlines.append(np.stack([ring, np.roll(ring, -1, axis=0)], axis=1))
+        self._before = [
+            self.scene.add_line_segments(
+                "/before/zmp_path",
+                np.stack([points[:-1], points[1:]], axis=1),
+                colors=(120, 120, 120),
+                thickness=0.002,
+            ),
+            self.scene.add_line_segments(
+                "/before/polygons",
+                np.concatenate(outlines),
+                colors=(150, 150, 150),
+                thickness=0.0015,
+            ),
+        ]
 
     def show(self, solution: GaitSolution, i: int) -> None:
         """Pose the robot and the markers at sample i."""
@@ -252,6 +285,8 @@ class Session:
         self._closed = False
         self._scrubbing = False
         self._last_plot = 0.0
+        self.before_repair: GaitSolution | None = None
+        self._showing_before = False
         self.view = RobotView(client)
         self.view.load_robot(self.params)
         self.view.show_path(self.solution)
@@ -305,9 +340,30 @@ class Session:
         self.error_box.visible = True
 
     def close(self) -> None:
+        self.repair_panel.close()
         with self._wake:
             self._closed = True
             self._wake.notify()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def rate_hz(self) -> float:
+        """The rate this session's walks are solved at, in [Hz]."""
+        return SCENE_RATE_HZ
+
+    def set_gait(self, gait: GaitSpec) -> None:
+        """Make `gait` this session's gait, as if its sliders had been moved there."""
+        self._set_gait_sliders(gait)
+        self.request(gait=gait)
+
+    def show_before(self, visible: bool) -> None:
+        """Show or hide the walk before the last repair (scene and margin plot)."""
+        self._showing_before = visible and self.before_repair is not None
+        self.view.show_before(self.before_repair if self._showing_before else None)
+        self.plots["margin"].data = self._plot_data("margin", cursor=self.sample_index())
 
     # -- playback ------------------------------------------------------------------------
 
@@ -417,8 +473,9 @@ class Session:
 
         @reset.on_click
         def _(_) -> None:
-            self._set_gait_sliders(default_gait())
-            self.request(gait=default_gait())
+            self.set_gait(default_gait())
+
+        self.repair_panel = RepairPanel(self, gui)
 
         with gui.add_folder("Hermite tension c", expand_by_default=False):
             self.tension_sliders = {}
@@ -554,11 +611,17 @@ class Session:
                 "ZMP and CoM y (m) with the polygon's bounds",
                 ["ZMP y", "CoM y", "polygon min y", "polygon max y"],
             ),
+            "margin": (
+                "ZMP margin (mm), positive inside the polygon; grey: before the repair",
+                ["margin", "before the repair"],
+            ),
         }
         for key, (title, names) in specs.items():
-            colours = (
+            colours: tuple[str, ...] = (
                 JOINT_COLOURS if len(names) == 7 else ("#d62728", "#1f77b4", "#7f7f7f", "#7f7f7f")
             )
+            if key == "margin":
+                colours = ("#d62728", "#7f7f7f")
             series = [viser.uplot.Series(label="t (s)")]
             series += [
                 viser.uplot.Series(label=name, stroke=colour, width=1.5)
@@ -596,6 +659,12 @@ class Session:
                 "power": s.power,
             }[key][rows]
             columns = [values[:, k] for k in range(7)]
+        elif key == "margin":
+            before = np.full(len(t), np.nan)
+            if self._showing_before and self.before_repair is not None:
+                b = self.before_repair
+                before = np.interp(t, b.walk.t, 1000 * b.margin, left=np.nan, right=np.nan)
+            columns = [1000 * s.margin[rows], before]
         else:
             axis = 0 if key == "x" else 1
             low = np.array([p[:, axis].min() for p in s.support_polygon[rows]])
@@ -790,8 +859,7 @@ class Session:
         except BipedWorkbenchError as error:
             self._refuse(f"**Refused {name}:** {error}")
             return
-        self._set_gait_sliders(gait)
-        self.request(gait=gait)
+        self.set_gait(gait)
 
 
 class JointLoopPanel:

@@ -32,6 +32,11 @@ from server.kinematics import LegGeometry, down, leg_rates, rotate_sagittal, two
 
 SIDES = ("right", "left")
 FLAT_TOLERANCE_RAD = np.radians(0.05)
+# A foot that lands or leaves a double support tilted less than this is made flat there
+# (the posture's least-norm contact change absorbs it): rolling on an edge by a sliver of
+# a degree makes the closed loop graze the ground with the other edge, so a nudge of one
+# slider would otherwise turn a flat landing into a refused gait.
+FLAT_LANDING_RAD = np.radians(2.0)
 # A sole point counts as below the ground deeper than this: a spline that brings a foot to
 # rest on the ground can graze it by a few micrometres on the way.
 GROUND_TOLERANCE_M = 1e-4
@@ -182,7 +187,7 @@ def _segments(spec: GaitSpec) -> list[tuple[str, int, int]]:
 
 def _tilt_kind(pitch: float) -> str:
     """The edge that stays down: a positive pitch about +y lowers the toe."""
-    if abs(pitch) < FLAT_TOLERANCE_RAD:
+    if abs(pitch) < FLAT_LANDING_RAD:
         return "flat"
     return "toe" if pitch > 0 else "heel"
 

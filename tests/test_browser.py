@@ -243,3 +243,39 @@ def test_the_motors_tab_plots_the_operating_points_over_the_envelope(browser, se
     for label in ("speed–torque line", "left_ankle", "intermittent limit"):
         expect(plot.get_by_text(label).first).to_be_visible()
     page.context.close()
+
+
+def open_repair(scene) -> None:
+    scene.get_by_role("tab", name="Gait").click()
+    scene.get_by_text("Make it stable (gait repair)").first.click()
+
+
+def test_make_it_stable_raises_the_margin_and_can_be_undone(browser, server_url):
+    """Three iterations of "Make it stable" raise the margin readout; "Back" restores −92.4 mm."""
+    page, scene = open_workbench(browser, server_url)
+    open_repair(scene)
+    set_slider(scene, "iterations (≈1 s each)", 3)
+    scene.get_by_role("button", name="Make it stable", exact=True).click()
+    expect(scene.get_by_text("Done in").first).to_be_visible(timeout=120_000)
+    expect(scene.get_by_text("minimum ZMP margin (mm)").first).to_be_visible()
+    scene.get_by_role("tab", name="Walk").click()
+    expect(readout(scene)).not_to_contain_text("-92.4 mm", timeout=15_000)
+    assert margin_mm(scene) > -92.4 + 10.0
+    scene.get_by_role("tab", name="Gait").click()
+    scene.get_by_role("button", name="Back to the gait before the repair").click()
+    scene.get_by_role("tab", name="Walk").click()
+    expect(readout(scene)).to_contain_text("-92.4 mm", timeout=15_000)
+    page.context.close()
+
+
+def test_make_it_stable_reports_progress_and_can_be_cancelled(browser, server_url):
+    """A running repair shows its iteration and margin so far; Cancel ends it early."""
+    page, scene = open_workbench(browser, server_url)
+    open_repair(scene)
+    scene.get_by_role("button", name="Make it stable", exact=True).click()
+    expect(scene.get_by_text(re.compile(r"iteration \d+ of 25")).first).to_be_visible(
+        timeout=30_000
+    )
+    scene.get_by_role("button", name="Cancel", exact=True).click()
+    expect(scene.get_by_text("Cancelled in").first).to_be_visible(timeout=30_000)
+    page.context.close()
