@@ -272,12 +272,23 @@ def motor_sizing_report(params: RobotParameters, solution: GaitSolution) -> dict
     """`POST /api/motor-sizing`'s body: the envelope at the joint and every joint's demand."""
     envelope = motor_sizing.actuator_envelope(params)
     demand = motor_sizing.size_motors(params, solution.torque, solution.walk.qd)
+    curves = motor_sizing.envelope_curves(params, solution.torque, solution.walk.qd)
+
+    def nullable(values: np.ndarray) -> list[float | None]:
+        # Past a joint's peak torque its frontier is undefined: null, never NaN, in JSON.
+        return [None if np.isnan(v) else float(v) for v in values]
+
     return {
         "joints": list(JOINT_NAMES),
         "envelope": dataclasses.asdict(envelope),
         "demand": {
             name: dataclasses.asdict(d) | {"exceeded": list(d.exceeded)}
             for name, d in demand.items()
+        },
+        "curves": {
+            "torque_nm": curves.torque_nm,
+            "speed_line_rad_s": curves.speed_line_rad_s,
+            "frontier_rad_s": {name: nullable(curves.frontier_rad_s[name]) for name in JOINT_NAMES},
         },
     }
 
@@ -604,13 +615,12 @@ def create_app(scene_port: int | None = None) -> FastAPI:
         return NumpyJSONResponse(solution.to_json_dict())
 
     @app.post("/api/gait/repair", response_class=NumpyJSONResponse, responses=_REFUSALS)
-    def gait_repair(request: RepairRequest | None = None) -> NumpyJSONResponse:
+    def gait_repair(request: RepairRequest) -> NumpyJSONResponse:
         """Move the critical-point angles within the bounds to maximise the minimum ZMP margin.
 
         Slow (about a second per iteration): the panel's "Make it stable" shows progress
         and can be cancelled; this endpoint answers when the search ends.
         """
-        request = request or RepairRequest()
         settings = RepairSettings(
             bound_deg=request.bound_deg,
             trunk_bound_deg=request.trunk_bound_deg,

@@ -94,6 +94,21 @@ def test_random_robots_walk_to_finite_results_or_are_refused(params):
 
 
 schema = schemathesis.openapi.from_asgi("/openapi.json", create_app())
+REPAIR_PATH = "/api/gait/repair"
+MAX_REPAIR_ITERATIONS = 40
+
+
+def _bounded_repair(case) -> None:
+    """Fuzz the repair (about 1 s per iteration) with one iteration, so the run stays bounded.
+
+    Only a valid (or absent) iteration count is lowered; an invalid one reaches the endpoint
+    as drawn.
+    """
+    if case.path != REPAIR_PATH or not isinstance(case.body, dict):
+        return
+    iterations = case.body.get("max_iterations", 1)
+    if type(iterations) is int and 1 <= iterations <= MAX_REPAIR_ITERATIONS:
+        case.body = {**case.body, "max_iterations": 1}
 
 
 def _json_has_no_nan(response) -> None:
@@ -106,6 +121,7 @@ def _json_has_no_nan(response) -> None:
 @settings(max_examples=5, deadline=None, suppress_health_check=list(HealthCheck))
 def test_the_openapi_spec_fuzzed_gives_no_server_error(case):
     """Schema-driven requests to every endpoint get no 5xx, only documented status codes, and JSON without NaN."""
+    _bounded_repair(case)
     response = case.call_and_validate(
         checks=[
             not_a_server_error,
@@ -117,7 +133,9 @@ def test_the_openapi_spec_fuzzed_gives_no_server_error(case):
     _json_has_no_nan(response)
 
 
-@pytest.mark.parametrize("path", ["/api/gait", "/api/setpoints", "/api/joint-loop"])
+@pytest.mark.parametrize(
+    "path", ["/api/gait", "/api/setpoints", "/api/joint-loop", REPAIR_PATH, "/api/motor-sizing"]
+)
 def test_the_spec_documents_refusals(path):
     """The POST endpoints document 413 and 422 in the OpenAPI spec, so refusals conform."""
     responses = schema.raw_schema["paths"][path]["post"]["responses"]

@@ -58,6 +58,20 @@ def test_the_api_reports_every_joint_of_the_default_walk():
         assert body["demand"][ankle]["exceeded"]
 
 
+def test_the_api_carries_the_envelope_plot_with_frontiers_ending_at_each_peak():
+    """POST /api/motor-sizing's curves: the frontier is null past exactly each joint's peak torque."""
+    body = TestClient(create_app()).post("/api/motor-sizing", json={"rate_hz": 50}).json()
+    curves = body["curves"]
+    grid = np.array(curves["torque_nm"])
+    assert len(curves["speed_line_rad_s"]) == len(grid)
+    assert curves["speed_line_rad_s"][0] == pytest.approx(body["envelope"]["no_load_speed_rad_s"])
+    for name in JOINT_NAMES:
+        frontier = curves["frontier_rad_s"][name]
+        defined = np.array([v is not None for v in frontier])
+        peak = body["demand"][name]["peak_torque_nm"]
+        np.testing.assert_array_equal(defined, grid <= peak)
+
+
 def test_the_envelope_plot_frontier_is_the_fastest_point_at_or_above_each_torque(params):
     """For random demands: frontier(τ) = max |ω| over samples with |τ_k| ≥ τ, NaN past the peak."""
     rng = np.random.default_rng(7)
