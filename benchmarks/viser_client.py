@@ -25,7 +25,7 @@ import zstandard
 from websockets.typing import Subprotocol
 
 READOUT_PREFIX = "**Minimum stability margin:**"
-FRAME_NODE = "/com_line"  # posed on every playback frame (server/scene.py, RobotView.show)
+FRAME_NODE = "/com"  # moved on every playback frame (server/scene.py, RobotView.show)
 
 
 @dataclass
@@ -198,7 +198,7 @@ class ViserClient:
 
     def _handle(self, message: dict[str, Any], received_s: float) -> None:
         kind = message["type"]
-        if kind == "LineSegmentsMessage":
+        if kind == "SetPositionMessage":
             if message.get("name") == FRAME_NODE:
                 self.frames += 1
         elif kind == "GuiUpdateMessage":

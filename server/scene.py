@@ -17,7 +17,6 @@ import shutil
 import tempfile
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
 
@@ -45,6 +44,10 @@ from server.solver import GaitSolution, solve_gait
 
 SCENE_RATE_HZ = 100.0
 FRAME_PERIOD_S = 1.0 / 30.0
+# The share of the process's time playback may take to pose every session's scene.
+POSE_SHARE = 0.5
+POSE_SHARE_WHILE_EDITING = 0.25
+SOLVE_SLOTS = 1  # walks solved at once for the scene (see EditTracker)
 PLOT_PERIOD_S = 1.0  # plot cursors: a browser without a GPU redraws seven charts slowly
 PLOT_POINTS = 400
 MAX_UPLOAD_BYTES = 1 << 20
@@ -149,6 +152,8 @@ class RobotView:
         self._polygon_key: tuple | None = None
         self._frame = 0
         self._before: list[Any] = []
+        self._com_line: Any = None
+        self._com_line_mm: int | None = None
 
     def load_robot(self, params: RobotParameters) -> None:
         if self.urdf is not None:
@@ -215,12 +220,19 @@ class RobotView:
             zmp, com = solution.zmp[i], solution.com[i]
             self.zmp.position = (zmp[0], zmp[1], 0.003)
             self.com.position = (com[0], com[1], 0.003)
-            self.scene.add_line_segments(
-                "/com_line",
-                np.array([[com, (com[0], com[1], 0.0)]]),
-                colors=(40, 90, 220),
-                thickness=0.0015,
-            )
+            # The line from the CoM down to the ground moves with the CoM; it is redrawn
+            # only when the CoM's height changes by a millimetre (a frame's position costs
+            # far less than a new line).
+            height_mm = round(1000 * com[2])
+            if height_mm != self._com_line_mm:
+                self._com_line = self.scene.add_line_segments(
+                    "/com_line",
+                    np.array([[(0.0, 0.0, 0.0), (0.0, 0.0, -height_mm / 1000)]]),
+                    colors=(40, 90, 220),
+                    thickness=0.0015,
+                )
+                self._com_line_mm = height_mm
+            self._com_line.position = com
             start = max(0, i - int(3.0 * SCENE_RATE_HZ))
             trail = solution.zmp[start : i + 1 : 3]
             self._frame += 1
@@ -260,13 +272,41 @@ class RobotView:
                     )
 
 
+class EditTracker:
+    """The sessions' edits: how many are waiting or being solved, and the slots they solve in.
+
+    Playback gives way while any edit is waiting. At most SOLVE_SLOTS walks are solved at
+    once, whatever the number of sessions: thirty solves interleaved on two cores each
+    ran about four times slower than alone (the GIL handed between thirty threads, and
+    thirty working sets of walk arrays through the caches), so a queue of whole solves
+    answers every student sooner than all of them at once.
+    """
+
+    def __init__(self, slots: int = SOLVE_SLOTS) -> None:
+        self._lock = threading.Lock()
+        self._count = 0
+        self.slots = threading.BoundedSemaphore(slots)
+
+    def begin(self) -> None:
+        with self._lock:
+            self._count += 1
+
+    def end(self) -> None:
+        with self._lock:
+            self._count -= 1
+
+    @property
+    def busy(self) -> bool:
+        return self._count > 0
+
+
 class Session:
     """One browser tab: its robot, its gait, its last good walk, its playback and panel."""
 
-    def __init__(
-        self, client: viser.ClientHandle, on_error: Callable[[str], None] | None = None
-    ) -> None:
+    def __init__(self, client: viser.ClientHandle, edits: EditTracker | None = None) -> None:
         self.client = client
+        self._edits = edits or EditTracker()
+        self._editing = False
         self.params = default_parameters()
         self.gait = default_gait()
         started = time.perf_counter()
@@ -283,7 +323,13 @@ class Session:
         self._pending: tuple[RobotParameters, GaitSpec] | None = None
         self._wake = threading.Condition()
         self._closed = False
-        self._scrubbing = False
+        # Set while playback moves the scrubber, so its handler does not seek; a flag of its
+        # own, because playback runs on another thread than the sliders' callbacks, and a
+        # shared flag dropped a student's edit that arrived during the scrubber's update.
+        self._moving_scrubber = False
+        # Set while the panel's sliders are moved to a new gait or robot, so that moving
+        # them is not taken for edits.
+        self._setting_sliders = False
         self._last_plot = 0.0
         self.before_repair: GaitSolution | None = None
         self._showing_before = False
@@ -302,6 +348,9 @@ class Session:
     def request(self, params: RobotParameters | None = None, gait: GaitSpec | None = None) -> None:
         """Queue a re-solve with an edited robot or gait; a newer request replaces it."""
         with self._wake:
+            if not self._editing:
+                self._editing = True
+                self._edits.begin()
             self._pending = (params or self.params, gait or self.gait)
             self._wake.notify()
 
@@ -311,12 +360,26 @@ class Session:
                 while self._pending is None and not self._closed:
                     self._wake.wait()
                 if self._closed:
+                    self._done_editing()
                     return
                 params, gait = self._pending  # type: ignore[misc]  # set under the lock
                 self._pending = None
             self._solve(params, gait)
+            with self._wake:
+                if self._pending is None:
+                    self._done_editing()
+
+    def _done_editing(self) -> None:
+        """Called under the lock once no edit of this session is waiting or being solved."""
+        if self._editing:
+            self._editing = False
+            self._edits.end()
 
     def _solve(self, params: RobotParameters, gait: GaitSpec) -> None:
+        with self._edits.slots:
+            self._solve_and_show(params, gait)
+
+    def _solve_and_show(self, params: RobotParameters, gait: GaitSpec) -> None:
         started = time.perf_counter()
         try:
             solution = solve_gait(params, gait, SCENE_RATE_HZ)
@@ -331,8 +394,8 @@ class Session:
         self.error_box.visible = False
         if robot_changed:
             self.view.load_robot(params)
-        self.view.show_path(solution)
         self._show_solution()
+        self.view.show_path(solution)
 
     def _refuse(self, message: str) -> None:
         """Show why an edit or a file was refused; the last good walk stays."""
@@ -387,9 +450,9 @@ class Session:
         if self.frames % 3 == 0:
             # The time readout and scrubber at 10 Hz: text redraws cost the browser more
             # than poses do.
-            self._scrubbing = True
+            self._moving_scrubber = True
             self.scrubber.value = round(self.time_s, 2)
-            self._scrubbing = False
+            self._moving_scrubber = False
             self.phase_box.content = (
                 f"**t = {self.solution.walk.t[i]:5.2f} s** — {self.solution.phase[i]} "
                 f"(support: {self.solution.support[i]}, margin "
@@ -442,7 +505,7 @@ class Session:
 
         @self.scrubber.on_update
         def _(_) -> None:
-            if not self._scrubbing:
+            if not self._moving_scrubber:
                 self.time_s = float(self.scrubber.value)
 
         speed = gui.add_dropdown("speed (×)", SPEEDS, initial_value="1")
@@ -527,7 +590,7 @@ class Session:
                     self.gait_sliders.append((index, row, slider))
 
     def _set_gait_sliders(self, gait: GaitSpec) -> None:
-        self._scrubbing = True
+        self._setting_sliders = True
         for index, row, slider in self.gait_sliders:
             point = gait.critical_points[index]
             slider.value = point.theta_t1_deg if row == 6 else point.theta_deg[row]
@@ -535,10 +598,10 @@ class Session:
             tension_slider.value = getattr(gait.tension, key)
         for k, slider in enumerate(self.phase_sliders):
             slider.value = gait.phases[k].duration_s
-        self._scrubbing = False
+        self._setting_sliders = False
 
     def _edit_angle(self, index: int, row: int, value: float) -> None:
-        if self._scrubbing:
+        if self._setting_sliders:
             return
         path = (
             ("critical_points", index, "theta_t1_deg")
@@ -548,7 +611,7 @@ class Session:
         self._edit_gait(path, value)
 
     def _edit_gait(self, path: tuple, value: float) -> None:
-        if self._scrubbing:
+        if self._setting_sliders:
             return
         data = self.gait.to_dict()
         _set(data, path, float(value))
@@ -574,15 +637,15 @@ class Session:
 
         @reset.on_click
         def _(_) -> None:
-            self._scrubbing = True
+            self._setting_sliders = True
             defaults = default_parameters().to_dict()
             for label, (path, *_rest) in ROBOT_EDITS.items():
                 self.robot_sliders[label].value = float(_get(defaults, path))
-            self._scrubbing = False
+            self._setting_sliders = False
             self.request(params=default_parameters())
 
     def _edit_robot(self, path: tuple, value: float) -> None:
-        if self._scrubbing:
+        if self._setting_sliders:
             return
         data = copy.deepcopy(self.params.to_dict())
         _set(data, path, float(value))
@@ -990,12 +1053,13 @@ class Workbench:
             self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.sessions: dict[int, Session] = {}
+        self.edits = EditTracker()
         self._lock = threading.Lock()
         self._running = True
 
         @self.server.on_client_connect
         def _(client: viser.ClientHandle) -> None:
-            session = Session(client)
+            session = Session(client, self.edits)
             with self._lock:
                 self.sessions[client.client_id] = session
 
@@ -1017,9 +1081,11 @@ class Workbench:
         """Pose every session's scene on a fixed schedule (no drift).
 
         The period is FRAME_PERIOD_S while the posing takes at most half of it; with many
-        sessions it stretches so posing never takes more than half the process's time, and
-        edits (solved on other threads) keep getting their share: every tab slows down a
-        little rather than edits waiting seconds.
+        sessions it stretches so posing never takes more than half the process's time —
+        and no more than POSE_SHARE_WHILE_EDITING of it while any session has an edit being
+        solved: a student waiting for an edit's result waits on the walk solve, not behind
+        thirty scenes being posed. Every tab's animation slows down a little under load
+        rather than edits waiting seconds.
         """
         last = time.monotonic()
         deadline = last
@@ -1034,7 +1100,10 @@ class Workbench:
                 with contextlib.suppress(Exception):  # a tab that closed mid-frame
                     session.tick(dt)
             busy = time.monotonic() - now
-            period = max(FRAME_PERIOD_S, 0.8 * period + 0.2 * (2.0 * busy))
+            share = POSE_SHARE_WHILE_EDITING if self.edits.busy else POSE_SHARE
+            needed = busy / share
+            # Stretch at once when posing takes more than its share; relax gradually.
+            period = max(FRAME_PERIOD_S, needed if needed > period else 0.8 * period + 0.2 * needed)
             deadline = max(deadline + period, time.monotonic() - period)
             time.sleep(max(0.0, deadline - time.monotonic()))
 

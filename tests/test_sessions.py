@@ -89,3 +89,43 @@ def test_a_closed_client_leaves_no_session_and_no_solve_thread(workbench):
             await stays.close()
 
     asyncio.run(run())
+
+
+def test_edits_of_many_sessions_are_solved_one_at_a_time_and_all_arrive(workbench, monkeypatch):
+    """Four clients editing at once: never more than SOLVE_SLOTS solves run together, every
+    edit's readout arrives, and playback is told an edit is busy only while one is."""
+    import server.scene as scene
+
+    running, most = [0], [0]
+    lock = threading.Lock()
+    real_solve = scene.solve_gait
+
+    def counted_solve(*args, **kwargs):
+        with lock:
+            running[0] += 1
+            most[0] = max(most[0], running[0])
+        try:
+            return real_solve(*args, **kwargs)
+        finally:
+            with lock:
+                running[0] -= 1
+
+    async def run() -> None:
+        clients = [await _open(workbench) for _ in range(4)]
+        monkeypatch.setattr(scene, "solve_gait", counted_solve)
+        try:
+            assert not workbench.edits.busy
+            edits = [
+                client.edit_until_update(client.find(LABEL, FOLDER).uuid, value, readout, 60)
+                for (client, readout, _), value in zip(clients, (6.0, 7.0, 8.0, 9.0), strict=True)
+            ]
+            latencies = await asyncio.gather(*edits)
+            assert all(latency < 60 for latency in latencies)
+            await asyncio.sleep(0.5)
+            assert not workbench.edits.busy
+        finally:
+            for client, _, _ in clients:
+                await client.close()
+
+    asyncio.run(run())
+    assert 1 <= most[0] <= scene.SOLVE_SLOTS
