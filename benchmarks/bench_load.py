@@ -20,7 +20,6 @@ import os
 import random
 import re
 import shutil
-import socket
 import statistics
 import subprocess
 import sys
@@ -31,6 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from harness import free_port
 from viser_client import ViserClient, percentile
 
 EDIT_FOLDER = "Critical point 4 — 32/25"
@@ -41,12 +41,6 @@ P95_RATIO_TARGET = 3.0
 RSS_TARGET_BYTES = 1.5 * 2**30
 FPS_TARGET = 25.0
 CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 @dataclass

@@ -14,12 +14,12 @@ import argparse
 import json
 import os
 import platform
-import socket
 import statistics
 import subprocess
 import sys
 import time
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -28,6 +28,10 @@ from robot_description import JOINT_NAMES, default_parameters
 from server.dynamics import floating_base_state
 from server.gait_spec import default_gait
 from server.solver import robot_model, solve_gait
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from harness import free_port
 
 
 def median_time(function, repeats: int) -> float:
@@ -67,12 +71,6 @@ def pinocchio_floor(params, rate_hz: float, repeats: int) -> float:
             pin.centerOfMass(model, data, q[i])
 
     return median_time(floor, repeats)
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def http_times(rates, repeats: int) -> dict[float, float]:

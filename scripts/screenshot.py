@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -17,14 +16,9 @@ from pathlib import Path
 
 from playwright.sync_api import sync_playwright
 
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+from harness import CHROMIUM, CHROMIUM_ARGS, free_port
 
 
 def main() -> int:
@@ -33,9 +27,7 @@ def main() -> int:
     parser.add_argument("--tab", default="Walk", help="panel tab to show")
     parser.add_argument("--at-s", type=float, default=14.0, help="walk time to show, in s")
     args = parser.parse_args()
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
+    port = free_port()
     executable = shutil.which("biped-workbench") or str(
         Path(sys.executable).parent / "biped-workbench"
     )
@@ -54,9 +46,7 @@ def main() -> int:
             except OSError:
                 time.sleep(0.3)
         with sync_playwright() as playwright:
-            browser = playwright.chromium.launch(
-                executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS
-            )
+            browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": 1500, "height": 950})
             page.goto(url + "/")
             scene = page.frame_locator("iframe#scene")

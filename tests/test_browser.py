@@ -6,7 +6,6 @@ import json
 import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -16,22 +15,11 @@ from pathlib import Path
 import pytest
 from playwright.sync_api import Browser, Page, expect, sync_playwright
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+from harness import CHROMIUM, CHROMIUM_ARGS, free_port
+
 MARGIN = re.compile(r"Minimum stability margin:\s*([+-]?\d+\.\d) mm")
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +27,7 @@ def server_url():
     executable = shutil.which("biped-workbench") or str(
         Path(sys.executable).parent / "biped-workbench"
     )
-    port = _free_port()
+    port = free_port()
     process = subprocess.Popen(
         [executable, "serve", "--port", str(port)],
         stdout=subprocess.DEVNULL,
