@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import copy
+import gc
 import io
 import json
 import shutil
@@ -40,7 +41,7 @@ from server import joint_loop, motor_sizing, setpoints
 from server.errors import GaitError
 from server.gait_spec import GaitSpec, default_gait, gait_from_dict
 from server.repair_panel import RepairPanel
-from server.solver import GaitSolution, solve_gait
+from server.solver import GaitSolution, release_free_memory, solve_gait
 
 SCENE_RATE_HZ = 100.0
 FRAME_PERIOD_S = 1.0 / 30.0
@@ -48,6 +49,7 @@ FRAME_PERIOD_S = 1.0 / 30.0
 POSE_SHARE = 0.5
 POSE_SHARE_WHILE_EDITING = 0.25
 SOLVE_SLOTS = 1  # walks solved at once for the scene (see EditTracker)
+MEMORY_RELEASE_DELAY_S = 1.0  # after a tab leaves: its threads end within this time
 PLOT_PERIOD_S = 1.0  # plot cursors: a browser without a GPU redraws seven charts slowly
 PLOT_POINTS = 400
 MAX_UPLOAD_BYTES = 1 << 20
@@ -1056,6 +1058,7 @@ class Workbench:
         self.edits = EditTracker()
         self._lock = threading.Lock()
         self._running = True
+        self._left_at: float | None = None  # when a tab last left, until its memory is freed
 
         @self.server.on_client_connect
         def _(client: viser.ClientHandle) -> None:
@@ -1069,6 +1072,7 @@ class Workbench:
                 session = self.sessions.pop(client.client_id, None)
             if session is not None:
                 session.close()
+                self._left_at = time.monotonic()
 
         self._clock = threading.Thread(target=self._play, daemon=True, name="playback")
         self._clock.start()
@@ -1099,6 +1103,7 @@ class Workbench:
                 session.plot_period_s = PLOT_PERIOD_S * max(1.0, len(sessions) / 4)
                 with contextlib.suppress(Exception):  # a tab that closed mid-frame
                     session.tick(dt)
+            self._release_left_memory()
             busy = time.monotonic() - now
             share = POSE_SHARE_WHILE_EDITING if self.edits.busy else POSE_SHARE
             needed = busy / share
@@ -1106,6 +1111,19 @@ class Workbench:
             period = max(FRAME_PERIOD_S, needed if needed > period else 0.8 * period + 0.2 * needed)
             deadline = max(deadline + period, time.monotonic() - period)
             time.sleep(max(0.0, deadline - time.monotonic()))
+
+    def _release_left_memory(self) -> None:
+        """Once tabs have left (and their threads have ended), give their memory back.
+
+        A session's panel callbacks and handles refer to one another, so only the cyclic
+        garbage collector frees a closed session; then the C heap is trimmed.
+        """
+        left_at = self._left_at
+        if left_at is None or time.monotonic() - left_at < MEMORY_RELEASE_DELAY_S:
+            return
+        self._left_at = None
+        gc.collect()
+        release_free_memory()
 
     def stop(self) -> None:
         self._running = False

@@ -57,6 +57,23 @@ def _keep_freed_arrays_mapped() -> None:
 _keep_freed_arrays_mapped()
 
 
+def release_free_memory() -> None:
+    """Hand the C heap's free memory back to the system (glibc's `malloc_trim`).
+
+    The thresholds above keep freed walk arrays mapped for the next solve, and every
+    thread that solved has its own glibc arena; so when sessions end, their memory stays
+    with the process unless it is trimmed. The web scene calls this after a tab has left.
+    Other C libraries are left alone.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.malloc_trim(0)
+    except (OSError, AttributeError):
+        return
+
+
 @dataclass(frozen=True)
 class RobotModel:
     """Everything derived once from a parameter table: URDF, pinocchio model, geometry."""
