@@ -201,3 +201,14 @@ def test_the_repair_endpoint_refuses_a_walk_longer_than_it_may_search(client):
     response = client.post("/api/gait/repair", json={"gait": gait})
     assert response.status_code == 422
     assert "90 s walk" in response.text
+
+
+def test_the_repaired_gait_downloads_as_a_setpoint_table_of_its_own(client, repaired):
+    """POST /api/setpoints takes the repaired gait like any gait; its table differs from Table 4-1's."""
+    body = {"gait": repaired.gait.to_dict(), "period_ms": 20, "format": "csv"}
+    response = client.post("/api/setpoints", json=body)
+    assert response.status_code == 200, response.text
+    default = client.post("/api/setpoints", json={"period_ms": 20, "format": "csv"}).text
+    assert response.text.splitlines()[0] == default.splitlines()[0]  # same header and units
+    assert len(response.text.splitlines()) == len(default.splitlines())  # same schedule
+    assert response.text != default
