@@ -1105,10 +1105,12 @@ class Workbench:
                     session.tick(dt)
             self._release_left_memory()
             busy = time.monotonic() - now
-            share = POSE_SHARE_WHILE_EDITING if self.edits.busy else POSE_SHARE
-            needed = busy / share
-            # Stretch at once when posing takes more than its share; relax gradually.
-            period = max(FRAME_PERIOD_S, needed if needed > period else 0.8 * period + 0.2 * needed)
+            editing = self.edits.busy
+            needed = busy / (POSE_SHARE_WHILE_EDITING if editing else POSE_SHARE)
+            # While an edit waits, stretch at once; otherwise follow the posing time smoothly,
+            # so that one slow frame (a collection, a busy core) does not halve the rate.
+            stretch_now = editing and needed > period
+            period = max(FRAME_PERIOD_S, needed if stretch_now else 0.8 * period + 0.2 * needed)
             deadline = max(deadline + period, time.monotonic() - period)
             time.sleep(max(0.0, deadline - time.monotonic()))
 
