@@ -24,13 +24,12 @@ import statistics
 import subprocess
 import sys
 import time
-import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from harness import free_port
+from harness import free_port, wait_until_serving
 from viser_client import ViserClient, percentile
 
 EDIT_FOLDER = "Critical point 4 — 32/25"
@@ -114,16 +113,12 @@ class WorkbenchProcess:
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
         )
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                urllib.request.urlopen(f"http://127.0.0.1:{self.port}/api/health", timeout=2).read()
-                return self
-            except OSError:
-                if time.monotonic() > deadline or not self.alive():
-                    self.__exit__(None, None, None)
-                    raise RuntimeError("biped-workbench serve did not start") from None
-                time.sleep(0.3)
+        try:
+            wait_until_serving(f"http://127.0.0.1:{self.port}", self.process)
+        except RuntimeError:
+            self.__exit__(None, None, None)
+            raise
+        return self
 
     def __exit__(self, *_) -> None:
         if self.process is None:

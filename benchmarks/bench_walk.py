@@ -31,7 +31,7 @@ from server.solver import robot_model, solve_gait
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from harness import free_port
+from harness import free_port, wait_until_serving
 
 
 def median_time(function, repeats: int) -> float:
@@ -83,15 +83,7 @@ def http_times(rates, repeats: int) -> dict[float, float]:
     )
     try:
         url = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                urllib.request.urlopen(f"{url}/api/health", timeout=2).read()
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.2)
+        wait_until_serving(url, server)
         results = {}
         for rate in rates:
             body = json.dumps({"rate_hz": rate}).encode()

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import socket
+import subprocess
+import time
+import urllib.request
 
 # Debian's Chromium (`apt-get install chromium`), headless, without a GPU or a profile's
 # background traffic.
@@ -22,3 +25,20 @@ def free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         return sock.getsockname()[1]
+
+
+def wait_until_serving(url: str, process: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Return once `url`/api/health answers.
+
+    Raises:
+        RuntimeError: the process exited, or nothing answered within `timeout_s`.
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            urllib.request.urlopen(f"{url}/api/health", timeout=2).read()
+            return
+        except OSError:
+            if time.monotonic() > deadline or process.poll() is not None:
+                raise RuntimeError(f"biped-workbench serve did not start at {url}") from None
+            time.sleep(0.3)

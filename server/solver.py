@@ -10,6 +10,7 @@ import ctypes.util
 import functools
 import itertools
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,6 +33,16 @@ _MMAP_THRESHOLD_BYTES = 32 * 2**20
 _TRIM_THRESHOLD_BYTES = 128 * 2**20
 
 
+def _glibc(name: str) -> Callable[..., Any] | None:
+    """glibc's function `name` on Linux; None elsewhere or where the C library lacks it."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return getattr(ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6"), name)
+    except (OSError, AttributeError):
+        return None
+
+
 def _keep_freed_arrays_mapped() -> None:
     """Let glibc reuse freed memory for the walk's array temporaries instead of unmapping it.
 
@@ -43,12 +54,8 @@ def _keep_freed_arrays_mapped() -> None:
     where the memory comes from; it is process-wide, which is why it is done once, here,
     where the walk's solver is loaded. Other C libraries (musl, macOS) are left alone.
     """
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
+    mallopt = _glibc("mallopt")
+    if mallopt is None:
         return
     mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)
     mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES)
@@ -65,13 +72,9 @@ def release_free_memory() -> None:
     with the process unless it is trimmed. The web scene calls this after a tab has left.
     Other C libraries are left alone.
     """
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        libc.malloc_trim(0)
-    except (OSError, AttributeError):
-        return
+    malloc_trim = _glibc("malloc_trim")
+    if malloc_trim is not None:
+        malloc_trim(0)
 
 
 @dataclass(frozen=True)

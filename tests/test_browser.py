@@ -9,7 +9,6 @@ import shutil
 import subprocess
 import sys
 import time
-import urllib.request
 from pathlib import Path
 
 import pytest
@@ -17,7 +16,7 @@ from playwright.sync_api import Browser, Page, expect, sync_playwright
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from harness import CHROMIUM, CHROMIUM_ARGS, free_port
+from harness import CHROMIUM, CHROMIUM_ARGS, free_port, wait_until_serving
 
 MARGIN = re.compile(r"Minimum stability margin:\s*([+-]?\d+\.\d) mm")
 
@@ -35,16 +34,11 @@ def server_url():
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while True:
-        try:
-            urllib.request.urlopen(f"{url}/api/health", timeout=2).read()
-            break
-        except OSError:
-            if time.monotonic() > deadline or process.poll() is not None:
-                process.kill()
-                raise
-            time.sleep(0.3)
+    try:
+        wait_until_serving(url, process)
+    except RuntimeError:
+        process.kill()
+        raise
     yield url
     process.terminate()
     try:
