@@ -244,6 +244,7 @@ def _walk_plans(params: RobotParameters, solution: GaitSolution) -> list[FigureP
         w.q,
         w.qd,
         w.qdd,
+        everything=True,
     )
     link_figure = 2
     for link_tag, link, body, pin_joint in _LINKS:

@@ -1,9 +1,10 @@
 """Kinematics of the biped, vectorised over time samples.
 
-Pinocchio evaluates one configuration per call; a walk has thousands. The tree recursion
-here runs on arrays of N samples at once, with the joint placements, axes and inertias
-read from pinocchio's model of the generated URDF (so the URDF stays the one source of
-geometry), and is checked against pinocchio in the tests. The legs move in the sagittal
+Pinocchio evaluates one configuration per call; a walk has thousands. The leg geometry
+below runs on arrays of N samples at once, and the tree recursion in one compiled pass over
+the samples, both with the joint placements, axes and inertias read from pinocchio's model
+of the generated URDF (so the URDF stays the one source of geometry), and both are checked
+against pinocchio in the tests. The legs move in the sagittal
 plane: every leg joint turns about the world's y axis, so a link's orientation is one
 pitch angle β (rotation about +y) and sagittal positions are (x, z) pairs.
 """
@@ -17,28 +18,9 @@ import numpy as np
 import pinocchio as pin
 
 from robot_description import JOINT_NAMES
+from server import _tree_kernel
 
 LEG_JOINTS = {side: (f"{side}_hip", f"{side}_knee", f"{side}_ankle") for side in ("right", "left")}
-
-
-def rotation_y(beta: np.ndarray) -> np.ndarray:
-    """Rotation matrices about +y, shape (..., 3, 3)."""
-    c, s = np.cos(beta), np.sin(beta)
-    zero, one = np.zeros_like(beta), np.ones_like(beta)
-    return np.stack(
-        [np.stack([c, zero, s], -1), np.stack([zero, one, zero], -1), np.stack([-s, zero, c], -1)],
-        -2,
-    )
-
-
-def rotation_x(angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices about +x, shape (..., 3, 3)."""
-    c, s = np.cos(angle), np.sin(angle)
-    zero, one = np.zeros_like(angle), np.ones_like(angle)
-    return np.stack(
-        [np.stack([one, zero, zero], -1), np.stack([zero, c, -s], -1), np.stack([zero, s, c], -1)],
-        -2,
-    )
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -53,129 +35,55 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def quaternion_wxyz_from_pitch(beta: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) quaternions of rotations about +y: the one helper for quaternion order."""
-    zero = np.zeros_like(beta)
-    return np.stack([np.cos(beta / 2), zero, np.sin(beta / 2), zero], -1)
-
-
-def quaternion_wxyz_from_matrix(rotation: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) unit quaternions of rotation matrices (..., 3, 3), w ≥ 0."""
-    m = rotation
-    w = 0.5 * np.sqrt(np.maximum(0.0, 1.0 + m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]))
-    x = 0.5 * np.sqrt(np.maximum(0.0, 1.0 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2]))
-    y = 0.5 * np.sqrt(np.maximum(0.0, 1.0 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2]))
-    z = 0.5 * np.sqrt(np.maximum(0.0, 1.0 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]))
-    x = np.copysign(x, m[..., 2, 1] - m[..., 1, 2])
-    y = np.copysign(y, m[..., 0, 2] - m[..., 2, 0])
-    z = np.copysign(z, m[..., 1, 0] - m[..., 0, 1])
-    return np.stack([w, x, y, z], -1)
-
-
 @dataclass(frozen=True)
 class BodyMotion:
     """Pose, velocity and acceleration of every body of the tree over N samples (world frame).
 
     Keyed by pinocchio joint index: `origin`, `omega`, `omega_dot` (N, 3) for the joint
-    frame; `com`, `com_velocity`, `com_acceleration` (N, 3) for the body's centre of mass.
-    Orientations: `pitch` (N,) for bodies that only pitch about +y, `rotation` (N, 3, 3)
-    for the others; `rotation_of(j)` gives either as matrices. `all_com` and
-    `all_com_acceleration` are (N, B, 3) for bodies 1..B in index order; the per-body
-    arrays are views into the same memory.
+    frame; `com`, `com_velocity`, `com_acceleration` (N, 3) for the body's centre of mass;
+    `rotation` (N, 3, 3). `omega`, `omega_dot`, `com_velocity` and `rotation` are empty
+    unless `motion(..., everything=True)` asked for them. `all_com` and `all_com_acceleration` are (N, B, 3)
+    for bodies 1..B in index order; the per-body arrays are views into the same memory.
     """
 
-    pitch: dict[int, np.ndarray]
-    rotation: dict[int, np.ndarray]
     origin: dict[int, np.ndarray]
     omega: dict[int, np.ndarray]
     omega_dot: dict[int, np.ndarray]
     com: dict[int, np.ndarray]
     com_velocity: dict[int, np.ndarray]
     com_acceleration: dict[int, np.ndarray]
+    rotation: dict[int, np.ndarray]
     all_com: np.ndarray
     all_com_acceleration: np.ndarray
 
-    def rotation_of(self, index: int) -> np.ndarray:
-        return self.rotation[index] if index in self.rotation else rotation_y(self.pitch[index])
-
-
-def _pitch_rotate(beta_cos, beta_sin, vector):
-    """Rotate one fixed vector by pitches given as cos, sin arrays: (3, N) components."""
-    x, y, z = vector
-    return np.array(
-        [beta_cos * x + beta_sin * z, np.full_like(beta_cos, y), -beta_sin * x + beta_cos * z]
-    )
-
-
-def _cross_components(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of vectors stored as (3, N) components."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
-
-
-def _translate(frame, point, offset, pitch_rates, angular) -> None:
-    """Motion of a point fixed on a body at `offset` (3, N) from the body's frame origin.
-
-    Args:
-        frame: the frame origin's (position, velocity, acceleration), (3, N) each.
-        point: the point's, written in place.
-        pitch_rates: (β̇, β̈) (N,) for a body that only pitches about +y, else (None, None).
-        angular: the body's (ω, ω̇), (3, N), used when it does not only pitch.
-    """
-    position, velocity, acceleration = frame
-    rate, rate_d = pitch_rates
-    np.add(position, offset, out=point[0])
-    if rate is not None:
-        # ω = β̇ ŷ: ω × r = β̇ (r_z, 0, −r_x) and ω × (ω × r) = −β̇² (r_x, 0, r_z).
-        rate2 = rate**2
-        point[1][0] = velocity[0] + rate * offset[2]
-        point[1][1] = velocity[1]
-        point[1][2] = velocity[2] + -rate * offset[0]
-        point[2][0] = acceleration[0] + rate_d * offset[2] - rate2 * offset[0]
-        point[2][1] = acceleration[1]
-        point[2][2] = acceleration[2] + -rate_d * offset[0] - rate2 * offset[2]
-        return
-    w, wd = angular
-    point[1][:] = velocity + _cross_components(w, offset)
-    point[2][:] = (
-        acceleration
-        + _cross_components(wd, offset)
-        + _cross_components(w, _cross_components(w, offset))
-    )
-
 
 class TreeKinematics:
-    """Vectorised forward kinematics of pinocchio's free-flyer model of the URDF.
+    """Forward kinematics of pinocchio's free-flyer model of the URDF over all samples.
 
-    Bodies reached from the pelvis through pitch joints only are handled as pitch angles
-    (the legs); the rest (the trunk, behind the waist's roll) with full rotation matrices.
-    Every vector quantity is held as (3, N) components, one contiguous row each, so the
-    per-sample arithmetic runs on contiguous rows; the (N, 3) arrays handed out are
-    transposed views of them.
+    The joint placements, axes and inertias are read from pinocchio's model (so the URDF
+    stays the one source of geometry); the recursion itself is a compiled loop over the
+    samples (server/_tree_kernel.py), checked against pinocchio in the tests.
     """
 
     def __init__(self, model: pin.Model) -> None:
         self.model = model
         self.joint_index = {name: model.getJointId(name) for name in JOINT_NAMES}
-        self._column = {self.joint_index[name]: k for k, name in enumerate(JOINT_NAMES)}
-        self._axes = {}
-        self._rotation_of = {}
-        for index in range(2, model.njoints):
-            short = model.joints[index].shortname()
-            self._axes[index] = {"JointModelRX": np.eye(3)[0], "JointModelRY": np.eye(3)[1]}[short]
-            self._rotation_of[index] = {"JointModelRX": rotation_x, "JointModelRY": rotation_y}[
-                short
-            ]
-        self.placement_rotation = {
-            i: model.jointPlacements[i].rotation.copy() for i in range(model.njoints)
-        }
-        self.placement_translation = {
-            i: model.jointPlacements[i].translation.copy() for i in range(model.njoints)
-        }
-        self.mass = {i: model.inertias[i].mass for i in range(1, model.njoints)}
-        self.lever = {i: model.inertias[i].lever.copy() for i in range(1, model.njoints)}
-        self.inertia = {i: model.inertias[i].inertia.copy() for i in range(1, model.njoints)}
+        count = model.njoints
+        self._parents = np.array(model.parents, dtype=np.int64)
+        self._columns = np.zeros(count, dtype=np.int64)
+        self._axes = np.zeros(count, dtype=np.int64)
+        unit_axis = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+        for k, name in enumerate(JOINT_NAMES):
+            index = self.joint_index[name]
+            self._columns[index] = k
+            self._axes[index] = unit_axis[model.joints[index].shortname()]
+        self._placement_rotation = np.array([m.rotation for m in model.jointPlacements])
+        self._identity = np.array([np.array_equal(r, np.eye(3)) for r in self._placement_rotation])
+        self._placement_translation = np.array([m.translation for m in model.jointPlacements])
+        self.mass = {i: model.inertias[i].mass for i in range(1, count)}
+        self._levers = np.array([inertia.lever for inertia in model.inertias])
+        self.lever = {i: self._levers[i].copy() for i in range(1, count)}
+        self.inertia = {i: model.inertias[i].inertia.copy() for i in range(1, count)}
 
     def motion(
         self,
@@ -186,6 +94,7 @@ class TreeKinematics:
         q: np.ndarray,
         qd: np.ndarray,
         qdd: np.ndarray,
+        everything: bool = False,
     ) -> BodyMotion:
         """Every body's motion from the pelvis's (a pitch about +y) and the joints'.
 
@@ -194,83 +103,43 @@ class TreeKinematics:
             base_origin, base_velocity, base_acceleration: (N, 3) pelvis origin in [m],
                 [m/s], [m/s²], world frame.
             q, qd, qdd: (N, 7) joint positions, velocities, accelerations (order JOINT_NAMES).
+            everything: also return every body's rotation (N, 3, 3), angular velocity and
+                acceleration and CoM velocity (else those dicts are empty).
         """
-        n = len(q)
         count = self.model.njoints  # index 0 (the universe) is unused
-        pitch = {1: base_pitch[0]}
-        pitch_d = {1: base_pitch[1]}
-        pitch_dd = {1: base_pitch[2]}
-        trig = {1: (np.cos(base_pitch[0]), np.sin(base_pitch[0]))}
-        rotation: dict[int, np.ndarray] = {}
-        # Each store is (body, component, sample).
-        origin, velocity, acceleration = (np.empty((count, 3, n)) for _ in range(3))
-        omega, omega_dot = np.zeros((count, 3, n)), np.zeros((count, 3, n))
-        origin[1], velocity[1], acceleration[1] = (
-            base_origin.T,
-            base_velocity.T,
-            base_acceleration.T,
+        stores = _tree_kernel.tree_motion(
+            self._parents,
+            self._columns,
+            self._axes,
+            self._identity,
+            self._placement_rotation,
+            self._placement_translation,
+            self._levers,
+            *(np.ascontiguousarray(x, dtype=float) for x in base_pitch),
+            *(
+                np.ascontiguousarray(x, dtype=float)
+                for x in (base_origin, base_velocity, base_acceleration, q, qd, qdd)
+            ),
+            everything,
         )
-        omega[1, 1], omega_dot[1, 1] = base_pitch[1], base_pitch[2]
-        for index in range(2, count):
-            parent = self.model.parents[index]
-            k = self._column[index]
-            placement = self.placement_translation[index]
-            identity = np.array_equal(self.placement_rotation[index], np.eye(3))
-            if parent in pitch:
-                offset = _pitch_rotate(*trig[parent], placement)
-            else:
-                offset = (rotation[parent] @ placement).T
-            _translate(
-                (origin[parent], velocity[parent], acceleration[parent]),
-                (origin[index], velocity[index], acceleration[index]),
-                offset,
-                (pitch_d.get(parent), pitch_dd.get(parent)),
-                (omega[parent], omega_dot[parent]),
-            )
-            if parent in pitch and identity and self._axes[index][1] == 1.0:
-                pitch[index] = pitch[parent] + q[:, k]
-                pitch_d[index] = pitch_d[parent] + qd[:, k]
-                pitch_dd[index] = pitch_dd[parent] + qdd[:, k]
-                trig[index] = (np.cos(pitch[index]), np.sin(pitch[index]))
-                omega[index, 1], omega_dot[index, 1] = pitch_d[index], pitch_dd[index]
-                continue
-            r_parent = rotation[parent] if parent in rotation else rotation_y(pitch[parent])
-            r_fixed = r_parent if identity else r_parent @ self.placement_rotation[index]
-            axis = (r_fixed @ self._axes[index]).T
-            rotation[index] = r_fixed @ self._rotation_of[index](q[:, k])
-            spin = axis * qd[:, k]
-            omega[index] = omega[parent] + spin
-            omega_dot[index] = (
-                omega_dot[parent] + axis * qdd[:, k] + _cross_components(omega[parent], spin)
-            )
-        com, com_velocity, com_acceleration = (np.empty((count, 3, n)) for _ in range(3))
-        for index in range(1, count):
-            if index in pitch:
-                lever = _pitch_rotate(*trig[index], self.lever[index])
-            else:
-                lever = (rotation[index] @ self.lever[index]).T
-            _translate(
-                (origin[index], velocity[index], acceleration[index]),
-                (com[index], com_velocity[index], com_acceleration[index]),
-                lever,
-                (pitch_d.get(index), pitch_dd.get(index)),
-                (omega[index], omega_dot[index]),
-            )
+        origin, com, com_acceleration, omega, omega_dot, com_velocity, rotation = stores
 
         def per_body(store):
-            return {index: store[index].T for index in range(1, count)}
+            return {index: store[:, index] for index in range(1, count)}
+
+        def if_kept(store):
+            return per_body(store) if everything else {}
 
         return BodyMotion(
-            pitch,
-            rotation,
             per_body(origin),
-            per_body(omega),
-            per_body(omega_dot),
+            if_kept(omega),
+            if_kept(omega_dot),
             per_body(com),
-            per_body(com_velocity),
+            if_kept(com_velocity),
             per_body(com_acceleration),
-            all_com=com[1:].transpose(2, 0, 1),
-            all_com_acceleration=com_acceleration[1:].transpose(2, 0, 1),
+            if_kept(rotation),
+            all_com=com[:, 1:],
+            all_com_acceleration=com_acceleration[:, 1:],
         )
 
 

@@ -139,13 +139,15 @@ def test_the_body_kinematics_equal_pinocchios(params, solution):
     origin, velocity, acceleration, _, _, _, _ = floating_base_state(solution.walk)
     w = solution.walk
     pitch = (w.pelvis_pitch, w.pelvis_pitch_dot, w.pelvis_pitch_ddot)
-    motion = rm.tree.motion(pitch, origin, velocity, acceleration, w.q, w.qd, w.qdd)
+    motion = rm.tree.motion(
+        pitch, origin, velocity, acceleration, w.q, w.qd, w.qdd, everything=True
+    )
     for i in sample_rows(solution, 61):
         q, v, a = pin_state(model, solution, i)
         pin.forwardKinematics(model, data, q, v, a)
         for j in range(1, model.njoints):
             np.testing.assert_allclose(motion.origin[j][i], data.oMi[j].translation, atol=1e-12)
-            np.testing.assert_allclose(motion.rotation_of(j)[i], data.oMi[j].rotation, atol=1e-12)
+            np.testing.assert_allclose(motion.rotation[j][i], data.oMi[j].rotation, atol=1e-12)
             omega_world = data.oMi[j].rotation @ data.v[j].angular
             np.testing.assert_allclose(motion.omega[j][i], omega_world, atol=1e-12)
             # The CoM's classical acceleration, from pinocchio's spatial one.
