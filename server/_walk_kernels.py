@@ -90,3 +90,32 @@ def signed_margin(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
                 inside = False
         out[i] = nearest if inside else -nearest
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def zmp_simplified(
+    masses: np.ndarray, com: np.ndarray, com_acceleration: np.ndarray, gravity: float
+) -> np.ndarray:
+    """Equations (5.4.1)–(5.4.2), one pass per sample (see balance.zmp_simplified).
+
+    numpy evaluated them as ten (N, B) temporaries and their sums; this is the same
+    arithmetic per sample, summed over the bodies in the same order.
+    """
+    n, bodies = com.shape[0], com.shape[1]
+    out = np.empty((n, 2))
+    for i in range(n):
+        denominator = 0.0
+        x = 0.0
+        y = 0.0
+        x_tilt = 0.0
+        y_tilt = 0.0
+        for b in range(bodies):
+            weight = masses[b] * (com_acceleration[i, b, 2] + gravity)
+            denominator += weight
+            x += weight * com[i, b, 0]
+            y += weight * com[i, b, 1]
+            x_tilt += masses[b] * com_acceleration[i, b, 0] * com[i, b, 2]
+            y_tilt += masses[b] * com_acceleration[i, b, 1] * com[i, b, 2]
+        out[i, 0] = (x - x_tilt) / denominator
+        out[i, 1] = (y - y_tilt) / denominator
+    return out

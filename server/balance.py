@@ -31,11 +31,9 @@ def zmp_simplified(masses: np.ndarray, com: np.ndarray, com_acceleration: np.nda
         com: (N, B, 3) each link's CoM, world, in [m].
         com_acceleration: (N, B, 3) in [m/s²].
     """
-    weight = masses[None, :] * (com_acceleration[..., 2] + GRAVITY_M_S2)
-    denominator = weight.sum(axis=1)
-    x = (weight * com[..., 0]).sum(1) - (masses * com_acceleration[..., 0] * com[..., 2]).sum(1)
-    y = (weight * com[..., 1]).sum(1) - (masses * com_acceleration[..., 1] * com[..., 2]).sum(1)
-    return np.stack([x / denominator, y / denominator], -1)
+    return _walk_kernels.zmp_simplified(
+        np.ascontiguousarray(masses, dtype=float), com, com_acceleration, GRAVITY_M_S2
+    )
 
 
 def zmp_from_body_motion(

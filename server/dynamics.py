@@ -100,14 +100,17 @@ class DynamicsModel:
             pin.rneaInParallel(self.threads, self._pool, q.T, v.T, a.T, tau.T)
         return tau
 
-    def inverse_dynamics(self, walk, lateral_y: float = 0.0):
+    def inverse_dynamics(self, walk, lateral_y: float = 0.0, base_state=None):
         """RNEA per sample: (N, 6) base wrench in the world and (N, 7) joint torques.
 
         The base wrench is the total ground reaction: force (N, 3) and moment about the
         world origin (N, 3). Joint torques are RNEA's, with that wrench on the pelvis.
+        `base_state` is `floating_base_state(walk, lateral_y)` if the caller has it.
         """
         n = len(walk.t)
-        origin, _, _, _, _, v_local, a_local = floating_base_state(walk, lateral_y)
+        if base_state is None:
+            base_state = floating_base_state(walk, lateral_y)
+        origin, _, _, _, _, v_local, a_local = base_state
         beta = walk.pelvis_pitch
         q = np.zeros((n, self.model.nq))
         v = np.zeros((n, self.model.nv))

@@ -235,7 +235,8 @@ def solve_gait(params: RobotParameters, spec: GaitSpec, rate_hz: float = 100.0) 
     n = len(walk.t)
 
     # Bodies (vectorised) for the CoM, the simplified ZMP and the joint axes.
-    origin, velocity, acceleration, _, _, _, _ = dynamics.floating_base_state(walk)
+    base_state = dynamics.floating_base_state(walk)
+    origin, velocity, acceleration, _, _, _, _ = base_state
     base_pitch = (walk.pelvis_pitch, walk.pelvis_pitch_dot, walk.pelvis_pitch_ddot)
     motion = model.tree.motion(
         base_pitch, origin, velocity, acceleration, walk.q, walk.qd, walk.qdd
@@ -246,7 +247,7 @@ def solve_gait(params: RobotParameters, spec: GaitSpec, rate_hz: float = 100.0) 
     com = np.ascontiguousarray((masses[None, :, None] * com_b).sum(1) / masses.sum())
     zmp_simple = balance.zmp_simplified(masses, com_b, acc_b)
 
-    force, moment, rnea_torque = model.dynamics.inverse_dynamics(walk)
+    force, moment, rnea_torque = model.dynamics.inverse_dynamics(walk, base_state=base_state)
     if np.any(force[:, 2] <= 0.0):
         i = int(np.argmax(force[:, 2] <= 0.0))
         raise GaitError(
@@ -288,11 +289,11 @@ def solve_gait(params: RobotParameters, spec: GaitSpec, rate_hz: float = 100.0) 
         wrench[~touching[side]] = 0.0
         contact_wrench[side] = wrench
 
-    support = np.where(
-        touching["right"] & touching["left"], "both", np.where(touching["right"], "right", "left")
-    )
-    names = [interval.name for interval in spec.intervals]
-    phase = [names[i] for i in walk.interval.tolist()]
+    # Index arrays of names, then lists: far fewer Python steps than a loop per sample.
+    code = np.where(touching["right"], 1, 0) + np.where(touching["left"], 2, 0)
+    support = np.array(["left", "right", "left", "both"])[code]
+    names = np.array([interval.name for interval in spec.intervals], dtype=object)
+    phase = names[walk.interval].tolist()
     base = np.zeros((n, 7))  # position, then the (w, x, y, z) quaternion of a pitch about +y
     base[:, :3] = origin
     base[:, 3], base[:, 5] = np.cos(walk.pelvis_pitch / 2), np.sin(walk.pelvis_pitch / 2)

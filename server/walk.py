@@ -451,7 +451,8 @@ class WalkSolver:
         hip, hip_d, hip_dd = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
         pelvis, pelvis_d, pelvis_dd = np.zeros(n), np.zeros(n), np.zeros(n)
         foot_pitch = {side: np.zeros(n) for side in SIDES}
-        contact_kind = {side: np.full(n, "", dtype=object) for side in SIDES}
+        # Fixed-width strings, not objects: comparisons on them run in C.
+        contact_kind = {side: np.full(n, "", dtype="<U4") for side in SIDES}
         contact_x = {side: np.zeros(n) for side in SIDES}
 
         # Joint-space knot velocities: cardinal everywhere (C¹ splines through every critical

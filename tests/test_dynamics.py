@@ -39,7 +39,8 @@ def sample_rows(solution, step=23):
 
 
 def test_zmp_from_the_wrench_equals_the_zmp_formula(params, solution):
-    """ZMP from the ground wrench (RNEA) equals equation (3.4.1)–(3.4.2) summed over the links.
+    """ZMP from the ground wrench (RNEA) equals equation (3.4.1)–(3.4.2) summed over the links,
+    and the simplified ZMP equals the same sums without the angular terms.
 
     The formula's terms come from pinocchio's per-body kinematics: each link's CoM, its
     classical acceleration and the rate of its angular momentum about its CoM.
@@ -74,6 +75,11 @@ def test_zmp_from_the_wrench_equals_the_zmp_formula(params, solution):
             np.array(masses), np.array([coms]), np.array([accs]), np.array([rates])
         )[0]
         np.testing.assert_allclose(solution.zmp[i], expected, atol=1e-9)
+        # Without the angular terms the same formula is the thesis's simplified ZMP (5.4.1).
+        linear_only = zmp_from_body_motion(
+            np.array(masses), np.array([coms]), np.array([accs]), np.zeros((1, len(rates), 3))
+        )[0]
+        np.testing.assert_allclose(solution.zmp_simplified[i], linear_only, atol=1e-9)
 
 
 def test_contact_wrenches_sum_to_the_total_ground_wrench(solution):
