@@ -119,3 +119,173 @@ def zmp_simplified(
         out[i, 0] = (x - x_tilt) / denominator
         out[i, 1] = (y - y_tilt) / denominator
     return out
+
+
+# How the other foot closes the loop in a double support (server/walk.py `_closure`).
+CLOSE_SIDE_BY_SIDE, CLOSE_FLAT, CLOSE_EDGE = 0, 1, 2
+# What `close_double_support` reports: solved, or which reach limit sample i broke.
+CLOSED, ANKLE_OUT_OF_REACH, EDGE_OUT_OF_REACH = 0, 1, 2
+
+
+@numba.njit(cache=True, nogil=True)
+def close_double_support(
+    case, ref_pitch, joints, ref_cols, oth_cols, ref_edge, ref_legs, oth_legs, target, start
+):
+    """One double support's kinematics, sample by sample: up the reference leg, then the loop.
+
+    The per-sample form of the numpy chain it replaced (server/walk.py `_closure`): the
+    reference foot turns by β about its contact edge; its leg follows the joint splines up
+    to the hip and pelvis; the other leg closes the loop — copied from the reference leg
+    (feet side by side), by the hip–knee–ankle triangle to a flat ankle (2.5.1)–(2.5.2),
+    or by the knee–ankle–edge triangle for a foot turning about an edge. Each step is
+    differentiated twice in closed form, as before.
+
+    Args:
+        case: CLOSE_SIDE_BY_SIDE, CLOSE_FLAT or CLOSE_EDGE.
+        ref_pitch: (3, N) the reference foot's pitch, rate, acceleration.
+        joints: (3, N, 6) the six leg joints' splines (q, q̇, q̈), modified in place.
+        ref_cols, oth_cols: (3,) hip, knee, ankle columns of each leg in `joints`.
+        ref_edge: (edge_x, edge forward of the ankle, ankle height) of the reference foot.
+        ref_legs, oth_legs: (thigh, shank) lengths of each leg [m].
+        target: CLOSE_FLAT: the other ankle's (x, z); CLOSE_EDGE: (pivot x, edge forward
+            of the ankle, −ankle height).
+        start: CLOSE_EDGE: the other ankle's (x, z) at the first critical point, choosing
+            the triangle's branch.
+
+    Returns:
+        status, the sample it concerns, the offending distance [m]; hip (3, N, 2);
+        pelvis (3, N); the other foot's pitch (3, N).
+    """
+    n = joints.shape[1]
+    hip = np.zeros((3, n, 2))
+    pelvis = np.zeros((3, n))
+    o_pitch = np.zeros((3, n))
+    edge_x, cx, height = ref_edge[0], ref_edge[1], ref_edge[2]
+    cz = -height
+    thigh_r, shank_r = ref_legs[0], ref_legs[1]
+    thigh_o, shank_o = oth_legs[0], oth_legs[1]
+    branch = 1.0
+    for i in range(n):
+        b, bd, bdd = ref_pitch[0, i], ref_pitch[1, i], ref_pitch[2, i]
+        c, s = np.cos(b), np.sin(b)
+        # The reference ankle turning about its edge at (edge_x, 0).
+        rx, rz = c * cx + s * cz, -s * cx + c * cz
+        drx, drz = -s * cx + c * cz, -c * cx - s * cz
+        ax, az = edge_x - rx, -rz
+        axd, azd = -bd * drx, -bd * drz
+        axdd, azdd = -bdd * drx + bd * bd * rx, -bdd * drz + bd * bd * rz
+        # Up the shank, then the thigh: each link is length · down(β) from its top.
+        hx, hz, hxd, hzd, hxdd, hzdd = ax, az, axd, azd, axdd, azdd
+        link = b
+        link_d, link_dd = bd, bdd
+        for step in range(2):
+            column = ref_cols[2 - step]  # ankle, then knee
+            length = shank_r if step == 0 else thigh_r
+            link -= joints[0, i, column]
+            link_d -= joints[1, i, column]
+            link_dd -= joints[2, i, column]
+            sl, cl = np.sin(link), np.cos(link)
+            # down = (−sin, −cos), its derivative direction e = (−cos, sin).
+            hx -= -length * sl
+            hz -= -length * cl
+            hxd -= length * link_d * -cl
+            hzd -= length * link_d * sl
+            hxdd -= length * (link_dd * -cl - link_d * link_d * -sl)
+            hzdd -= length * (link_dd * sl - link_d * link_d * -cl)
+        hip[0, i, 0], hip[0, i, 1] = hx, hz
+        hip[1, i, 0], hip[1, i, 1] = hxd, hzd
+        hip[2, i, 0], hip[2, i, 1] = hxdd, hzdd
+        p0 = link - joints[0, i, ref_cols[0]]
+        p1 = link_d - joints[1, i, ref_cols[0]]
+        p2 = link_dd - joints[2, i, ref_cols[0]]
+        pelvis[0, i], pelvis[1, i], pelvis[2, i] = p0, p1, p2
+
+        if case == CLOSE_SIDE_BY_SIDE:
+            for k in range(3):
+                for j in range(3):
+                    joints[k, i, oth_cols[j]] = joints[k, i, ref_cols[j]]
+        elif case == CLOSE_FLAT:
+            rx, rz = target[0] - hx, target[1] - hz
+            dist = np.hypot(rx, rz)
+            reach = thigh_o + shank_o
+            if dist > reach * (1 + 1e-12) or dist < abs(thigh_o - shank_o) * (1 - 1e-12):
+                return ANKLE_OUT_OF_REACH, i, dist, hip, pelvis, o_pitch
+            gamma = np.arctan2(-rx, -rz)
+            cos_hip = (thigh_o**2 + dist**2 - shank_o**2) / (2 * thigh_o * dist)
+            cos_ankle = (shank_o**2 + dist**2 - thigh_o**2) / (2 * shank_o * dist)
+            bt = gamma - np.arccos(min(max(cos_hip, -1.0), 1.0))
+            bs = gamma + np.arccos(min(max(cos_ankle, -1.0), 1.0))
+            # Rates from r = a·down(β_t) + b·down(β_s), with r = target − hip.
+            etx, etz = -np.cos(bt) * thigh_o, np.sin(bt) * thigh_o
+            esx, esz = -np.cos(bs) * shank_o, np.sin(bs) * shank_o
+            det = etx * esz - etz * esx
+            r1x, r1z = -hxd, -hzd
+            rate_t = (r1x * esz - r1z * esx) / det
+            rate_s = (etx * r1z - etz * r1x) / det
+            r2x = -hxdd + thigh_o * rate_t**2 * -np.sin(bt) + shank_o * rate_s**2 * -np.sin(bs)
+            r2z = -hzdd + thigh_o * rate_t**2 * -np.cos(bt) + shank_o * rate_s**2 * -np.cos(bs)
+            acc_t = (r2x * esz - r2z * esx) / det
+            acc_s = (etx * r2z - etz * r2x) / det
+            oh, ok, oa = oth_cols[0], oth_cols[1], oth_cols[2]
+            joints[0, i, oh], joints[0, i, ok], joints[0, i, oa] = bt - p0, bs - bt, -bs
+            joints[1, i, oh], joints[1, i, ok], joints[1, i, oa] = (
+                rate_t - p1,
+                rate_s - rate_t,
+                -rate_s,
+            )
+            joints[2, i, oh], joints[2, i, ok], joints[2, i, oa] = acc_t - p2, acc_s - acc_t, -acc_s
+        else:
+            oh, ok, oa = oth_cols[0], oth_cols[1], oth_cols[2]
+            t0, t1, t2 = p0 + joints[0, i, oh], p1 + joints[1, i, oh], p2 + joints[2, i, oh]
+            st, ct = np.sin(t0), np.cos(t0)
+            kx, kz = hx - thigh_o * st, hz - thigh_o * ct
+            kxd, kzd = hxd - thigh_o * t1 * ct, hzd + thigh_o * t1 * st
+            kxdd = hxdd + thigh_o * (-t2 * ct + t1 * t1 * st)
+            kzdd = hzdd + thigh_o * (t2 * st + t1 * t1 * ct)
+            pivot_x, ex, ez = target[0], target[1], target[2]
+            radius = np.hypot(ex, ez)
+            dx, dz = pivot_x - kx, -kz
+            dist = np.hypot(dx, dz)
+            if dist > shank_o + radius or dist < abs(shank_o - radius):
+                return EDGE_OUT_OF_REACH, i, dist, hip, pelvis, o_pitch
+            along = (shank_o**2 - radius**2 + dist**2) / (2 * dist)
+            rise = np.sqrt(max(shank_o**2 - along**2, 0.0))
+            ux, uz = dx / dist, dz / dist
+            if i == 0:
+                # Follow the intersection the ankle starts on.
+                side = np.sign(ux * (start[1] - kz) - uz * (start[0] - kx))
+                branch = side if side != 0.0 else 1.0
+            ankle_x = kx + along * ux + branch * rise * -uz
+            ankle_z = kz + along * uz + branch * rise * ux
+            u0, u1 = ankle_x - kx, ankle_z - kz
+            w0, w1 = ankle_x - pivot_x, ankle_z
+            det = u0 * w1 - u1 * w0
+            ru = u0 * kxd + u1 * kzd
+            axd, azd = (ru * w1) / det, (-w0 * ru) / det
+            relx, relz = axd - kxd, azd - kzd
+            ru = u0 * kxdd + u1 * kzdd - (relx * relx + relz * relz)
+            rw = -(axd * axd + azd * azd)
+            axdd, azdd = (ru * w1 - rw * u1) / det, (u0 * rw - w0 * ru) / det
+            # The shank's pitch from its end points.
+            vx, vz = ankle_x - kx, ankle_z - kz
+            vxd, vzd, vxdd, vzdd = axd - kxd, azd - kzd, axdd - kxdd, azdd - kzdd
+            sh = np.arctan2(-vx, -vz)
+            e0, e1 = -np.cos(sh), np.sin(sh)
+            sh_d = (vxd * e0 + vzd * e1) / shank_o
+            sh_dd = (vxdd * e0 + vzdd * e1) / shank_o
+            # The foot's pitch about its resting edge: pivot − ankle = R(β)·(ex, ez).
+            qx, qz = pivot_x - ankle_x, -ankle_z
+            fb = np.arctan2(ez * qx - ex * qz, ex * qx + ez * qz)
+            dr0 = -np.sin(fb) * ex + np.cos(fb) * ez
+            dr1 = -np.cos(fb) * ex - np.sin(fb) * ez
+            norm2 = ex * ex + ez * ez
+            fb_d = (-axd * dr0 - azd * dr1) / norm2
+            fb_dd = (-axdd * dr0 - azdd * dr1) / norm2
+            o_pitch[0, i], o_pitch[1, i], o_pitch[2, i] = fb, fb_d, fb_dd
+            joints[0, i, ok], joints[1, i, ok], joints[2, i, ok] = sh - t0, sh_d - t1, sh_dd - t2
+            joints[0, i, oa], joints[1, i, oa], joints[2, i, oa] = (
+                fb - sh,
+                fb_d - sh_d,
+                fb_dd - sh_dd,
+            )
+    return CLOSED, -1, 0.0, hip, pelvis, o_pitch

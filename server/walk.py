@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robot_description import JOINT_NAMES, RobotParameters, joint_positions_from_thesis
-from server import hermite
+from server import _walk_kernels, hermite
 from server.errors import GaitError
 from server.gait_spec import GaitSpec
-from server.kinematics import LegGeometry, down, leg_rates, rotate_sagittal, two_link_ik
+from server.kinematics import LegGeometry, down, rotate_sagittal, two_link_ik
 
 SIDES = ("right", "left")
 FLAT_TOLERANCE_RAD = np.radians(0.05)
@@ -715,98 +715,61 @@ class WalkSolver:
         )
 
     def _closure(self, segment, ref, oth, ref_pitch, joints, ref_cols, oth_cols, at):
-        """Kinematics of one double support given the reference foot's pitch and the splines."""
-        beta_r, beta_r_d, beta_r_dd = ref_pitch
-        jq, jqd, jqdd = (np.array(a, copy=True) for a in joints)
+        """Kinematics of one double support given the reference foot's pitch and the splines.
+
+        The per-sample work is one compiled pass (`_walk_kernels.close_double_support`);
+        here the contact geometry is set up and a broken reach limit becomes a GaitError.
+        """
         g_r, g_o = self.geometry[ref], self.geometry[oth]
         c_ref, c_oth = segment.contacts[ref], segment.contacts[oth]
-        hip_i, knee_i, ankle_i = ref_cols
-
-        # Up the reference leg from its contact edge.
-        edge = self._edge(ref, c_ref.kind)
-        ankle, ankle_d, ankle_dd = _ankle_about_edge(
-            c_ref.edge_x, edge, g_r.ankle_height_m, beta_r, beta_r_d, beta_r_dd
-        )
-        shank = (beta_r - jq[:, ankle_i], beta_r_d - jqd[:, ankle_i], beta_r_dd - jqdd[:, ankle_i])
-        thigh = (shank[0] - jq[:, knee_i], shank[1] - jqd[:, knee_i], shank[2] - jqdd[:, knee_i])
-        hip, hip_d, hip_dd = _up_the_leg(ankle, ankle_d, ankle_dd, g_r, shank, thigh)
-        pelvis = (thigh[0] - jq[:, hip_i], thigh[1] - jqd[:, hip_i], thigh[2] - jqdd[:, hip_i])
-
-        o_hip, o_knee, o_ankle = oth_cols
+        target, start = np.zeros(3), np.zeros(2)
         if c_oth.kind == "flat":
-            target = np.broadcast_to(self._flat_ankle(oth, c_oth.sole_x), hip.shape)
-            zero = np.zeros_like(hip)
             side_by_side = (
                 c_ref.kind == "flat" and abs(c_ref.sole_x - c_oth.sole_x) < 1e-12 and g_r == g_o
             )
-            if side_by_side:
-                # Feet side by side: the legs move alike (Table 2-2, start and stop).
-                for a, b in zip(oth_cols, ref_cols, strict=True):
-                    jq[:, a], jqd[:, a], jqdd[:, a] = jq[:, b], jqd[:, b], jqdd[:, b]
-                o_pitch = (np.zeros(len(at)),) * 3
-            else:
-                try:
-                    beta_t, beta_s = two_link_ik(
-                        hip,
-                        target,
-                        g_o.thigh_m,
-                        g_o.shank_m,
-                        lambda i: f"{self._where(segment)} at t = {at[i]:.2f} s",
-                    )
-                except ValueError as error:
-                    raise GaitError(f"{error} (the {oth} foot's contact is out of reach)") from None
-                rates = leg_rates(
-                    beta_t, beta_s, zero - hip_d, zero - hip_dd, g_o.thigh_m, g_o.shank_m
-                )
-                jq[:, o_hip], jq[:, o_knee], jq[:, o_ankle] = (
-                    beta_t - pelvis[0],
-                    beta_s - beta_t,
-                    -beta_s,
-                )
-                jqd[:, o_hip], jqd[:, o_knee], jqd[:, o_ankle] = (
-                    rates[0] - pelvis[1],
-                    rates[1] - rates[0],
-                    -rates[1],
-                )
-                jqdd[:, o_hip], jqdd[:, o_knee], jqdd[:, o_ankle] = (
-                    rates[2] - pelvis[2],
-                    rates[3] - rates[2],
-                    -rates[3],
-                )
-                o_pitch = (np.zeros(len(at)),) * 3
+            # Feet side by side: the legs move alike (Table 2-2, start and stop).
+            case = _walk_kernels.CLOSE_SIDE_BY_SIDE if side_by_side else _walk_kernels.CLOSE_FLAT
+            target[:2] = self._flat_ankle(oth, c_oth.sole_x)
         else:
-            thigh_o = (
-                pelvis[0] + jq[:, o_hip],
-                pelvis[1] + jqd[:, o_hip],
-                pelvis[2] + jqdd[:, o_hip],
-            )
-            knee, knee_d, knee_dd = _down_the_link(hip, hip_d, hip_dd, g_o.thigh_m, thigh_o)
-            edge_o = np.array([self._edge(oth, c_oth.kind), -g_o.ankle_height_m])
-            pivot = np.array([c_oth.edge_x, 0.0])
+            case = _walk_kernels.CLOSE_EDGE
+            edge_o = (self._edge(oth, c_oth.kind), -g_o.ankle_height_m)
+            target[:] = (c_oth.edge_x, *edge_o)
             dx, dz = rotate_sagittal(np.asarray(segment.start.foot_pitch[oth]), *edge_o)
-            ankle_at_start = pivot - np.array([float(dx), float(dz)])
-            (a, ad, add) = _triangle_close(
-                knee,
-                knee_d,
-                knee_dd,
-                g_o.shank_m,
-                pivot,
-                float(np.hypot(*edge_o)),
-                ankle_at_start,
-                at,
-                self._where(segment),
-                oth,
+            start[:] = (c_oth.edge_x - float(dx), -float(dz))
+        stacked = np.array(joints, dtype=float)  # (3, N, 6), a copy the kernel writes into
+        status, i, distance, hip, pelvis, o_pitch = _walk_kernels.close_double_support(
+            case,
+            np.array(ref_pitch, dtype=float),
+            stacked,
+            np.array(ref_cols),
+            np.array(oth_cols),
+            np.array([c_ref.edge_x, self._edge(ref, c_ref.kind), g_r.ankle_height_m]),
+            np.array([g_r.thigh_m, g_r.shank_m]),
+            np.array([g_o.thigh_m, g_o.shank_m]),
+            target,
+            start,
+        )
+        where = f"{self._where(segment)} at t = {at[i]:.2f} s"
+        if status == _walk_kernels.ANKLE_OUT_OF_REACH:
+            raise GaitError(
+                f"{where}: ankle out of reach, hip-to-ankle L = {distance:.4f} m but "
+                f"a + b = {g_o.thigh_m + g_o.shank_m:.4f} m (the {oth} foot's contact is out of "
+                f"reach)"
             )
-            shank_o = _link_pitch(knee, knee_d, knee_dd, a, ad, add, g_o.shank_m)
-            o_pitch = _pitch_about_edge(pivot, edge_o, a, ad, add)
-            jq[:, o_knee], jqd[:, o_knee], jqdd[:, o_knee] = (
-                shank_o[k] - thigh_o[k] for k in range(3)
+        if status == _walk_kernels.EDGE_OUT_OF_REACH:
+            reach = g_o.shank_m + float(np.hypot(target[1], target[2]))
+            raise GaitError(
+                f"{self._where(segment)}: the {oth} foot's contact is out of reach at "
+                f"t = {at[i]:.2f} s (knee to contact edge {distance:.4f} m, shank plus foot "
+                f"{reach:.4f} m)"
             )
-            jq[:, o_ankle], jqd[:, o_ankle], jqdd[:, o_ankle] = (
-                o_pitch[k] - shank_o[k] for k in range(3)
-            )
-        pitches = {ref: (beta_r, beta_r_d, beta_r_dd), oth: o_pitch}
-        return (jq, jqd, jqdd), (hip, hip_d, hip_dd), pelvis, pitches
+        pitches = {ref: tuple(ref_pitch), oth: (o_pitch[0], o_pitch[1], o_pitch[2])}
+        return (
+            (stacked[0], stacked[1], stacked[2]),
+            (hip[0], hip[1], hip[2]),
+            (pelvis[0], pelvis[1], pelvis[2]),
+            pitches,
+        )
 
     def _where(self, segment) -> str:
         return (
@@ -858,19 +821,6 @@ def _lowest_sole_drop(g: LegGeometry, pitch: np.ndarray) -> np.ndarray:
     return np.minimum(-s * g.heel_m + c * z, -s * g.toe_m + c * z)
 
 
-def _ankle_about_edge(edge_x, edge, height, beta, beta_d, beta_dd):
-    """Ankle motion of a foot turning by β about its edge resting at (edge_x, 0)."""
-    cx, cz = edge, -height
-    rx, rz = rotate_sagittal(beta, cx, cz)
-    drx, drz = -np.sin(beta) * cx + np.cos(beta) * cz, -np.cos(beta) * cx - np.sin(beta) * cz
-    ankle = np.stack([edge_x - rx, -rz], -1)
-    ankle_d = -beta_d[:, None] * np.stack([drx, drz], -1)
-    ankle_dd = -beta_dd[:, None] * np.stack([drx, drz], -1) + (beta_d**2)[:, None] * np.stack(
-        [rx, rz], -1
-    )
-    return ankle, ankle_d, ankle_dd
-
-
 def _link_vectors(beta, beta_d, beta_dd, length):
     """A link of `length` pointing along its −z at pitch β: vector, rate, acceleration."""
     d = down(beta)
@@ -887,72 +837,3 @@ def _up_the_leg(ankle, ankle_d, ankle_dd, g, shank, thigh):
     s, sd, sdd = _link_vectors(*shank, g.shank_m)
     t, td, tdd = _link_vectors(*thigh, g.thigh_m)
     return ankle - s - t, ankle_d - sd - td, ankle_dd - sdd - tdd
-
-
-def _down_the_link(top, top_d, top_dd, length, pitch):
-    v, vd, vdd = _link_vectors(*pitch, length)
-    return top + v, top_d + vd, top_dd + vdd
-
-
-def _triangle_close(knee, knee_d, knee_dd, shank, pivot, radius, start_ankle, at, where, side):
-    """Ankle at `shank` from the knee and `radius` from the fixed pivot.
-
-    The two circles' intersection (the triangle knee–ankle–pivot), differentiated twice
-    from |a − k|² = shank² and |a − p|² = radius². Of the two intersections we follow the
-    branch on which the ankle starts (`start_ankle`, the first critical point's): the
-    triangle cannot flip without passing through a reach limit, which raises.
-    """
-    d = pivot[None, :] - knee
-    dist = np.hypot(d[:, 0], d[:, 1])
-    bad = (dist > shank + radius) | (dist < abs(shank - radius))
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        raise GaitError(
-            f"{where}: the {side} foot's contact is out of reach at t = {at[i]:.2f} s "
-            f"(knee to contact edge {dist[i]:.4f} m, shank plus foot {shank + radius:.4f} m)"
-        )
-    along = (shank**2 - radius**2 + dist**2) / (2 * dist)
-    height = np.sqrt(np.maximum(shank**2 - along**2, 0.0))
-    unit = d / dist[:, None]
-    normal = np.stack([-unit[:, 1], unit[:, 0]], -1)
-    offset = start_ankle - knee[0]
-    side_of_start = np.sign(unit[0, 0] * offset[1] - unit[0, 1] * offset[0]) or 1.0
-    ankle = knee + along[:, None] * unit + side_of_start * height[:, None] * normal
-    u, w = ankle - knee, ankle - pivot[None, :]
-    det = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
-
-    def solve(rhs_u, rhs_w):
-        return np.stack(
-            [(rhs_u * w[:, 1] - rhs_w * u[:, 1]) / det, (u[:, 0] * rhs_w - w[:, 0] * rhs_u) / det],
-            -1,
-        )
-
-    ankle_d = solve(np.einsum("ij,ij->i", u, knee_d), np.zeros(len(u)))
-    rel_d = ankle_d - knee_d
-    ankle_dd = solve(
-        np.einsum("ij,ij->i", u, knee_dd) - np.einsum("ij,ij->i", rel_d, rel_d),
-        -np.einsum("ij,ij->i", ankle_d, ankle_d),
-    )
-    return ankle, ankle_d, ankle_dd
-
-
-def _link_pitch(top, top_d, top_dd, bottom, bottom_d, bottom_dd, length):
-    """Pitch of a link from its end points' motion (vector = length · down(β))."""
-    u, ud, udd = bottom - top, bottom_d - top_d, bottom_dd - top_dd
-    beta = np.arctan2(-u[:, 0], -u[:, 1])
-    e = np.stack([-np.cos(beta), np.sin(beta)], -1)
-    return beta, np.einsum("ij,ij->i", ud, e) / length, np.einsum("ij,ij->i", udd, e) / length
-
-
-def _pitch_about_edge(pivot, edge_in_foot, ankle, ankle_d, ankle_dd):
-    """Foot pitch from where its ankle is, relative to its resting edge (pivot − ankle = R(β)c)."""
-    cx, cz = edge_in_foot
-    v = pivot[None, :] - ankle
-    beta = np.arctan2(cz * v[:, 0] - cx * v[:, 1], cx * v[:, 0] + cz * v[:, 1])
-    dr = np.stack(
-        [-np.sin(beta) * cx + np.cos(beta) * cz, -np.cos(beta) * cx - np.sin(beta) * cz], -1
-    )
-    norm2 = cx**2 + cz**2
-    beta_d = np.einsum("ij,ij->i", -ankle_d, dr) / norm2
-    beta_dd = np.einsum("ij,ij->i", -ankle_dd, dr) / norm2
-    return beta, beta_d, beta_dd
