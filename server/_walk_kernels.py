@@ -289,3 +289,80 @@ def close_double_support(
                 fb_dd - sh_dd,
             )
     return CLOSED, -1, 0.0, hip, pelvis, o_pitch
+
+
+@numba.njit(cache=True, nogil=True)
+def _contact_residual(q, ref_cols, oth_cols, ref_leg, oth_leg, sole_x, point, target, rows):
+    """The other foot's contact residual of posture q standing flat on the reference foot.
+
+    A point fixed in the other foot (`point`, (x, z) from its ankle) minus `target`, and
+    the foot's pitch; `rows` picks which of (x, z, pitch) are conditions.
+    """
+    thigh, shank, ankle_height, sole_forward = ref_leg[0], ref_leg[1], ref_leg[2], ref_leg[3]
+    beta_s = -q[ref_cols[2]]
+    beta_t = beta_s - q[ref_cols[1]]
+    pelvis = beta_t - q[ref_cols[0]]
+    hip_x = sole_x - sole_forward + shank * np.sin(beta_s) + thigh * np.sin(beta_t)
+    hip_z = ankle_height + shank * np.cos(beta_s) + thigh * np.cos(beta_t)
+    beta_t2 = pelvis + q[oth_cols[0]]
+    beta_s2 = beta_t2 + q[oth_cols[1]]
+    ankle_x = hip_x - oth_leg[0] * np.sin(beta_t2) - oth_leg[1] * np.sin(beta_s2)
+    ankle_z = hip_z - oth_leg[0] * np.cos(beta_t2) - oth_leg[1] * np.cos(beta_s2)
+    pitch = beta_s2 + q[oth_cols[2]]
+    c, s = np.cos(pitch), np.sin(pitch)
+    full = np.empty(3)
+    full[0] = ankle_x + c * point[0] + s * point[1] - target[0]
+    full[1] = ankle_z - s * point[0] + c * point[1] - target[1]
+    full[2] = pitch
+    out = np.empty(rows.sum())
+    k = 0
+    for row in range(3):
+        if rows[row]:
+            out[k] = full[row]
+            k += 1
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def make_contact(q, ref_cols, oth_cols, ref_leg, oth_leg, sole_x, point, target, rows):
+    """Least-norm change of the six leg joints of q (in place) zeroing the contact residual.
+
+    Gauss-Newton with a forward-difference Jacobian (step 1e-7) and the minimum-norm step
+    Jᵀ(JJᵀ + 10⁻¹⁴ I)⁻¹ r, at most 30 iterations, converged when every |r| < 10⁻¹¹.
+
+    Args:
+        q: (7,) joint positions, changed in place on success.
+        ref_cols, oth_cols: (3,) hip, knee, ankle columns of the reference and other leg.
+        ref_leg: (thigh, shank, ankle height, sole centre forward of the ankle) [m].
+        oth_leg: (thigh, shank) [m].
+        sole_x: world x of the reference sole's centre [m].
+        point, target, rows: the residual (see `_contact_residual`).
+
+    Returns:
+        Whether it converged.
+
+    Raises:
+        numpy.linalg.LinAlgError: a singular posture, where no least-norm step exists.
+    """
+    legs = np.concatenate((ref_cols, oth_cols))
+    x = q.copy()
+    for _ in range(30):
+        r = _contact_residual(x, ref_cols, oth_cols, ref_leg, oth_leg, sole_x, point, target, rows)
+        if np.max(np.abs(r)) < 1e-11:
+            q[:] = x
+            return True
+        k = len(r)
+        jac = np.empty((k, 6))
+        for j in range(6):
+            trial = x.copy()
+            trial[legs[j]] += 1e-7
+            bumped = _contact_residual(
+                trial, ref_cols, oth_cols, ref_leg, oth_leg, sole_x, point, target, rows
+            )
+            jac[:, j] = (bumped - r) / 1e-7
+        # LAPACK's solve, as numpy's (a singular matrix raises LinAlgError to the caller).
+        y = np.linalg.solve(jac @ jac.T + 1e-14 * np.eye(k), r)
+        step = jac.T @ y
+        for j in range(6):
+            x[legs[j]] -= step[j]
+    return False

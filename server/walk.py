@@ -290,31 +290,32 @@ class WalkSolver:
         )
         return ankle + np.stack([dx, dz])
 
-    def _make_contact(self, q, reference, sole_x, residual, label, what) -> None:
-        """Move posture q (in place, six leg joints) by the least-norm change that zeroes
-        `residual(ankle, pitch)`, the other foot's contact condition (Gauss-Newton)."""
+    def _make_contact(self, q, reference, sole_x, condition, label, what) -> None:
+        """Move posture q (in place, six leg joints) by the least-norm change that puts the
+        other foot in contact (Gauss-Newton, compiled: `_walk_kernels.make_contact`).
 
-        def r_of(values):
-            # values: (M, 6) leg joint sets; returns (M, k) residuals.
-            trial = np.repeat(q[None, :], len(values), axis=0)
-            trial[:, LEGS] = values
-            ankle, pitch, _, _ = self._other_foot(trial.T, reference, sole_x)
-            return np.atleast_2d(residual(ankle, pitch)).T
-
-        x = q[LEGS].copy()
-        steps = np.vstack([np.zeros(6), 1e-7 * np.eye(6)])
-        for _ in range(30):
-            values = r_of(x[None, :] + steps)
-            r = values[0]
-            if np.max(np.abs(r)) < 1e-11:
-                q[LEGS] = x
-                return
-            jac = ((values[1:] - r) / 1e-7).T
-            try:
-                x = x - jac.T @ np.linalg.solve(jac @ jac.T + 1e-14 * np.eye(len(r)), r)
-            except np.linalg.LinAlgError:
-                break  # a singular posture: no least-norm step exists
-        raise GaitError(f"critical point {label}: cannot {what}")
+        `condition` is (point, target, rows): the point of the other foot, (x, z) from its
+        ankle in the foot's frame, minus `target` (world x, z), and the foot's pitch; `rows`
+        says which of those three must be zero.
+        """
+        point, target, rows = condition
+        g, h = self.geometry[reference], self.geometry[other(reference)]
+        try:
+            solved = _walk_kernels.make_contact(
+                q,
+                np.array(LEG_COLUMNS[reference]),
+                np.array(LEG_COLUMNS[other(reference)]),
+                np.array([g.thigh_m, g.shank_m, g.ankle_height_m, g.sole_forward_m]),
+                np.array([h.thigh_m, h.shank_m]),
+                float(sole_x),
+                np.array(point, dtype=float),
+                np.array(target, dtype=float),
+                np.array(rows),
+            )
+        except np.linalg.LinAlgError:
+            solved = False  # a singular posture: no least-norm step exists
+        if not solved:
+            raise GaitError(f"critical point {label}: cannot {what}")
 
     def _double_support(self, spec, runs, index, knots_q, sole_x) -> Segment:
         """Contacts and end placements of one double support; adjusts its end knots.
@@ -333,27 +334,21 @@ class WalkSolver:
         g_land = self.geometry[landing]
         _, pitch, _, _ = self._other_foot(knots_q[ka], reference, sole_x[reference])
         land_kind = _tilt_kind(pitch) if before else "flat"
+        ankle_point = (0.0, 0.0)
+        edge_point = (self._edge(landing, land_kind), -g_land.ankle_height_m)
         if land_kind == "flat" and before is None:
             target_x = sole_x[landing] - g_land.sole_forward_m
-
-            def residual(ankle, pitch):
-                return np.array([ankle[0] - target_x, ankle[1] - g_land.ankle_height_m, pitch])
-
+            condition = (ankle_point, (target_x, g_land.ankle_height_m), (True, True, True))
         elif land_kind == "flat":
-
-            def residual(ankle, pitch):
-                return np.array([ankle[1] - g_land.ankle_height_m, pitch])
-
+            condition = (ankle_point, (0.0, g_land.ankle_height_m), (False, True, True))
         else:
-
-            def residual(ankle, pitch):
-                return self._edge_point(landing, land_kind, ankle, pitch)[1:]
+            condition = (edge_point, (0.0, 0.0), (False, True, False))
 
         self._make_contact(
             knots_q[ka],
             reference,
             sole_x[reference],
-            residual,
+            condition,
             labels[ka],
             f"put the {landing} foot's {land_kind if land_kind != 'flat' else 'sole'} on the ground",
         )
@@ -381,28 +376,17 @@ class WalkSolver:
             )
         edge_x = sole_x[leaving] - g_leave.sole_forward_m + self._edge(leaving, leave_kind)
         if leave_kind == "flat":
-
-            def residual(ankle, pitch):
-                return np.array(
-                    [
-                        ankle[0] + g_leave.sole_forward_m - sole_x[leaving],
-                        ankle[1] - g_leave.ankle_height_m,
-                        pitch,
-                    ]
-                )
-
+            flat_ankle = (sole_x[leaving] - g_leave.sole_forward_m, g_leave.ankle_height_m)
+            condition = ((0.0, 0.0), flat_ankle, (True, True, True))
         else:
-
-            def residual(ankle, pitch):
-                return self._edge_point(leaving, leave_kind, ankle, pitch) - np.array(
-                    [[edge_x], [0.0]]
-                )
+            edge_point = (self._edge(leaving, leave_kind), -g_leave.ankle_height_m)
+            condition = (edge_point, (edge_x, 0.0), (True, True, False))
 
         self._make_contact(
             knots_q[kb],
             carrier,
             sole_x[carrier],
-            residual,
+            condition,
             labels[kb],
             f"keep the {leaving} foot's {leave_kind if leave_kind != 'flat' else 'sole'} where it touched the ground",
         )
