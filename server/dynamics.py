@@ -17,7 +17,6 @@ its region's centre as that allows; the free vertical moment is shared by α too
 
 from __future__ import annotations
 
-import os
 import threading
 from dataclasses import dataclass
 
@@ -78,15 +77,16 @@ class DynamicsModel:
 
     RNEA runs through `pinocchio.rneaInParallel` over all samples at once (one C++ call,
     `threads` OpenMP threads, each with its own `Data` from a `ModelPool`): the same
-    per-sample algorithm as `pinocchio.rnea`, without a Python call per sample. Two threads
-    by default where there are two cores (measured: 3.1 → 1.9 ms at 100 Hz, 32 → 18 ms at
-    1 kHz); the process never forks, so libgomp's workers stay valid. A lock keeps two
-    requests from sharing the pool's `Data` at once.
+    per-sample algorithm as `pinocchio.rnea`, without a Python call per sample. One thread
+    by default: two threads shorten the RNEA (measured on a 2-core machine, median of 40
+    solves: 3.3 → 2.0 ms at 100 Hz, 33 → 19 ms at 1 kHz) yet lengthen the whole solve
+    (13.0 → 13.7 ms, 121 → 127 ms), the numpy work after the parallel region running slower.
+    A lock keeps two requests from sharing the pool's `Data` at once.
     """
 
-    def __init__(self, model: pin.Model, threads: int | None = None) -> None:
+    def __init__(self, model: pin.Model, threads: int = 1) -> None:
         self.model = model
-        self.threads = max(1, threads if threads is not None else min(2, os.cpu_count() or 1))
+        self.threads = max(1, threads)
         self._pool = pin.ModelPool(model, self.threads)
         self._lock = threading.Lock()
         self.q_index = [model.joints[model.getJointId(name)].idx_q for name in JOINT_NAMES]
