@@ -48,6 +48,7 @@ def tree_motion(
     placement_rotation: np.ndarray,
     placement_translation: np.ndarray,
     levers: np.ndarray,
+    masses: np.ndarray,
     base_pitch: np.ndarray,
     base_pitch_d: np.ndarray,
     base_pitch_dd: np.ndarray,
@@ -68,7 +69,7 @@ def tree_motion(
         identity: (B,) whether the joint placement's rotation is the identity (a shortcut);
             placement_rotation (B, 3, 3) and placement_translation (B, 3) the joint
             placement in the parent frame;
-            levers (B, 3) each body's CoM in its joint frame.
+            levers (B, 3) each body's CoM in its joint frame; masses (B,) [kg].
         base_pitch, base_pitch_d, base_pitch_dd: (N,) pelvis pitch about +y and its rates.
         base_origin, base_velocity, base_acceleration: (N, 3) pelvis origin motion.
         q, qd, qdd: (N, J) joint positions, velocities, accelerations.
@@ -77,12 +78,15 @@ def tree_motion(
             and at 1 kHz each stored quantity is 7 MB of memory traffic).
 
     Returns:
-        origin, com, com_acceleration: (N, B, 3); omega, omega_dot, com_velocity: (N, B, 3)
-        or (0, B, 3); rotation: (N, B, 3, 3) or (0, B, 3, 3). Row 0 (the universe) is zero.
+        whole_com: (N, 3) the robot's centre of mass; origin, com, com_acceleration:
+        (N, B, 3); omega, omega_dot, com_velocity: (N, B, 3) or (0, B, 3); rotation:
+        (N, B, 3, 3) or (0, B, 3, 3). Row 0 (the universe) is zero.
     """
     n, count = len(q), len(parents)
     kept = n if everything else 0
     origin = np.zeros((n, count, 3))
+    whole_com = np.zeros((n, 3))
+    total_mass = masses[1:].sum()
     com = np.zeros((n, count, 3))
     com_acceleration = np.zeros((n, count, 3))
     omega_kept = np.zeros((kept, count, 3))
@@ -156,12 +160,18 @@ def tree_motion(
                 origin[i, j], velocity[j], acceleration[j], omega[j], omega_dot[j], r,
                 com[i, j], com_velocity[j], com_acceleration[i, j],
             )  # fmt: skip
+        for k in range(3):
+            weighted = 0.0
+            for j in range(1, count):
+                weighted += masses[j] * com[i, j, k]
+            whole_com[i, k] = weighted / total_mass
         if everything:
             rotation_kept[i] = rotation
             omega_kept[i] = omega
             omega_dot_kept[i] = omega_dot
             com_velocity_kept[i] = com_velocity
     return (
+        whole_com,
         origin,
         com,
         com_acceleration,

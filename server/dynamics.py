@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from robot_description import JOINT_NAMES
+from server import _dynamics_kernels
 from server.kinematics import cross
 
 
@@ -91,6 +92,7 @@ class DynamicsModel:
         self._lock = threading.Lock()
         self.q_index = [model.joints[model.getJointId(name)].idx_q for name in JOINT_NAMES]
         self.v_index = [model.joints[model.getJointId(name)].idx_v for name in JOINT_NAMES]
+        self._q_index, self._v_index = np.array(self.q_index), np.array(self.v_index)
 
     def rnea(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Pinocchio's RNEA for every row of q (N, nq), v and a (N, nv): τ (N, nv)."""
@@ -107,37 +109,26 @@ class DynamicsModel:
         world origin (N, 3). Joint torques are RNEA's, with that wrench on the pelvis.
         `base_state` is `floating_base_state(walk, lateral_y)` if the caller has it.
         """
-        n = len(walk.t)
         if base_state is None:
             base_state = floating_base_state(walk, lateral_y)
         origin, _, _, _, _, v_local, a_local = base_state
-        beta = walk.pelvis_pitch
-        q = np.zeros((n, self.model.nq))
-        v = np.zeros((n, self.model.nv))
-        a = np.zeros((n, self.model.nv))
-        q[:, :3] = origin
-        q[:, 4] = np.sin(beta / 2)  # pinocchio's quaternion order is (x, y, z, w)
-        q[:, 6] = np.cos(beta / 2)
-        q[:, self.q_index] = walk.q
-        v[:, :3] = v_local
-        v[:, 4] = walk.pelvis_pitch_dot
-        v[:, self.v_index] = walk.qd
-        a[:, :3] = a_local
-        a[:, 4] = walk.pelvis_pitch_ddot
-        a[:, self.v_index] = walk.qdd
+        q, v, a = _dynamics_kernels.pack_state(
+            origin,
+            walk.pelvis_pitch,
+            walk.pelvis_pitch_dot,
+            walk.pelvis_pitch_ddot,
+            v_local,
+            a_local,
+            walk.q,
+            walk.qd,
+            walk.qdd,
+            self._q_index,
+            self._v_index,
+            self.model.nq,
+            self.model.nv,
+        )
         tau = self.rnea(q, v, a)
-        c, s = np.cos(beta), np.sin(beta)
-
-        def to_world(vec):
-            out = np.empty((n, 3))
-            out[:, 0] = c * vec[:, 0] + s * vec[:, 2]
-            out[:, 1] = vec[:, 1]
-            out[:, 2] = -s * vec[:, 0] + c * vec[:, 2]
-            return out
-
-        force = to_world(tau[:, :3])
-        moment = to_world(tau[:, 3:6]) + cross(origin, force)
-        return force, moment, tau[:, self.v_index]
+        return _dynamics_kernels.unpack_wrench(tau, origin, walk.pelvis_pitch, self._v_index)
 
 
 def split_ground_wrench(

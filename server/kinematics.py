@@ -41,6 +41,7 @@ class BodyMotion:
 
     Keyed by pinocchio joint index: `origin`, `omega`, `omega_dot` (N, 3) for the joint
     frame; `com`, `com_velocity`, `com_acceleration` (N, 3) for the body's centre of mass;
+    `whole_com` (N, 3) the robot's;
     `rotation` (N, 3, 3). `omega`, `omega_dot`, `com_velocity` and `rotation` are empty
     unless `motion(..., everything=True)` asked for them. `all_com` and `all_com_acceleration` are (N, B, 3)
     for bodies 1..B in index order; the per-body arrays are views into the same memory.
@@ -53,6 +54,7 @@ class BodyMotion:
     com_velocity: dict[int, np.ndarray]
     com_acceleration: dict[int, np.ndarray]
     rotation: dict[int, np.ndarray]
+    whole_com: np.ndarray
     all_com: np.ndarray
     all_com_acceleration: np.ndarray
 
@@ -82,6 +84,7 @@ class TreeKinematics:
         self._placement_translation = np.array([m.translation for m in model.jointPlacements])
         self.mass = {i: model.inertias[i].mass for i in range(1, count)}
         self._levers = np.array([inertia.lever for inertia in model.inertias])
+        self._masses = np.array([inertia.mass for inertia in model.inertias])
         self.lever = {i: self._levers[i].copy() for i in range(1, count)}
         self.inertia = {i: model.inertias[i].inertia.copy() for i in range(1, count)}
 
@@ -115,6 +118,7 @@ class TreeKinematics:
             self._placement_rotation,
             self._placement_translation,
             self._levers,
+            self._masses,
             *(np.ascontiguousarray(x, dtype=float) for x in base_pitch),
             *(
                 np.ascontiguousarray(x, dtype=float)
@@ -122,7 +126,7 @@ class TreeKinematics:
             ),
             everything,
         )
-        origin, com, com_acceleration, omega, omega_dot, com_velocity, rotation = stores
+        whole_com, origin, com, com_acceleration, omega, omega_dot, com_velocity, rotation = stores
 
         def per_body(store):
             return {index: store[:, index] for index in range(1, count)}
@@ -138,6 +142,7 @@ class TreeKinematics:
             if_kept(com_velocity),
             per_body(com_acceleration),
             if_kept(rotation),
+            whole_com=whole_com,
             all_com=com[:, 1:],
             all_com_acceleration=com_acceleration[:, 1:],
         )

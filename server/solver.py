@@ -243,8 +243,7 @@ def solve_gait(params: RobotParameters, spec: GaitSpec, rate_hz: float = 100.0) 
     )
     com_b, acc_b = motion.all_com, motion.all_com_acceleration
     masses = model.body_masses
-    # orjson serialises C-contiguous arrays only; the bodies' stack is laid out per body.
-    com = np.ascontiguousarray((masses[None, :, None] * com_b).sum(1) / masses.sum())
+    com = motion.whole_com
     zmp_simple = balance.zmp_simplified(masses, com_b, acc_b)
 
     force, moment, rnea_torque = model.dynamics.inverse_dynamics(walk, base_state=base_state)
