@@ -451,64 +451,74 @@ class WalkSolver:
             if segment.support != "both":
                 continue
             ka, kb = segment.first_knot, segment.last_knot
-            mask = (interval >= ka) & (interval < kb)
-            samples = np.concatenate([t[mask], knot_t[[ka, kb]]])
+            segment_rows = _rows_of(interval, ka, kb)
+            samples = np.concatenate([t[segment_rows], knot_t[[ka, kb]]])
             solved = self._close_double_support(segment, knot_t, knots_q, velocity, samples)
             _, (sq, sqd, sqdd), (h, hd, hdd), (p, pd, pdd), pitches, dependent = solved
-            q[np.ix_(mask, LEGS)], qd[np.ix_(mask, LEGS)], qdd[np.ix_(mask, LEGS)] = (
+            q[segment_rows, LEGS], qd[segment_rows, LEGS], qdd[segment_rows, LEGS] = (
                 sq[:-2],
                 sqd[:-2],
                 sqdd[:-2],
             )
-            hip[mask], hip_d[mask], hip_dd[mask] = h[:-2], hd[:-2], hdd[:-2]
-            pelvis[mask], pelvis_d[mask], pelvis_dd[mask] = p[:-2], pd[:-2], pdd[:-2]
+            hip[segment_rows], hip_d[segment_rows], hip_dd[segment_rows] = h[:-2], hd[:-2], hdd[:-2]
+            pelvis[segment_rows], pelvis_d[segment_rows], pelvis_dd[segment_rows] = (
+                p[:-2],
+                pd[:-2],
+                pdd[:-2],
+            )
             for leg_index in dependent:
                 overrides[(ka, leg_index)] = sqd[-2, leg_index]
                 overrides[(kb, leg_index)] = sqd[-1, leg_index]
             for side in SIDES:
                 contact = segment.contacts[side]
-                foot_pitch[side][mask] = pitches[side][:-2]
+                foot_pitch[side][segment_rows] = pitches[side][:-2]
                 flat = np.abs(pitches[side][:-2]) < FLAT_TOLERANCE_RAD
-                contact_kind[side][mask] = np.where(flat, "flat", contact.kind)
-                contact_x[side][mask] = np.where(flat, contact.sole_x, contact.edge_x)
+                contact_kind[side][segment_rows] = np.where(flat, "flat", contact.kind)
+                contact_x[side][segment_rows] = np.where(flat, contact.sole_x, contact.edge_x)
 
         for segment in segments:
             if segment.support == "both":
                 continue
             ka, kb = segment.first_knot, segment.last_knot
-            mask = (interval >= ka) & (interval < kb)
+            segment_rows = _rows_of(interval, ka, kb)
             knots = np.arange(ka, kb + 1)
             v = np.array([velocities[k] for k in knots])
             for (knot, leg_index), value in overrides.items():
                 if knot in (ka, kb):
                     v[knots.tolist().index(knot), leg_index] = value
-            value, d1, d2 = hermite.evaluate(knot_t[knots], knots_q[knots][:, LEGS], v, t[mask])
-            q[np.ix_(mask, LEGS)], qd[np.ix_(mask, LEGS)], qdd[np.ix_(mask, LEGS)] = value, d1, d2
+            value, d1, d2 = hermite.evaluate(
+                knot_t[knots], knots_q[knots][:, LEGS], v, t[segment_rows]
+            )
+            q[segment_rows, LEGS], qd[segment_rows, LEGS], qdd[segment_rows, LEGS] = value, d1, d2
             stance = segment.support
-            hang = self._hang_samples(stance, segment.stance_x, q[mask], qd[mask], qdd[mask])
-            hip[mask], hip_d[mask], hip_dd[mask] = hang[:3]
-            pelvis[mask], pelvis_d[mask], pelvis_dd[mask] = hang[3:]
+            hang = self._hang_samples(
+                stance, segment.stance_x, q[segment_rows], qd[segment_rows], qdd[segment_rows]
+            )
+            hip[segment_rows], hip_d[segment_rows], hip_dd[segment_rows] = hang[:3]
+            pelvis[segment_rows], pelvis_d[segment_rows], pelvis_dd[segment_rows] = hang[3:]
             for k in range(ka, kb):
                 # One sub-interval at a time, so the lift is local and every knot is kept.
-                sub = (interval == k)[mask]
-                sub_mask = mask & (interval == k)
+                rows = _rows_of(interval, k, k + 1)
+                sub = slice(rows.start - segment_rows.start, rows.stop - segment_rows.start)
                 lift = self._clear_the_ground(
                     other(stance),
                     hang[0][sub],
                     hang[3][sub],
                     (knot_t[k], knot_t[k + 1]),
-                    t[sub_mask],
+                    t[rows],
                     q,
                     qd,
                     qdd,
-                    sub_mask,
+                    rows,
                 )
                 if lift > 0.0:
                     clearance_lifts.append((spec.intervals[k].name, lift))
-            contact_kind[stance][mask] = "flat"
-            contact_x[stance][mask] = segment.stance_x
+            contact_kind[stance][segment_rows] = "flat"
+            contact_x[stance][segment_rows] = segment.stance_x
             swing = other(stance)
-            foot_pitch[swing][mask] = hang[3] + q[mask][:, list(LEG_COLUMNS[swing])].sum(axis=1)
+            foot_pitch[swing][segment_rows] = hang[3] + q[segment_rows][
+                :, list(LEG_COLUMNS[swing])
+            ].sum(axis=1)
 
         given = ~np.isnan(knots_q[:, WAIST])
         waist_t, waist_q = knot_t[given], knots_q[given, WAIST]
@@ -550,7 +560,7 @@ class WalkSolver:
         lowest = ankle[:, 1] + _lowest_sole_drop(g, pitch)
         return ankle, pitch, lowest, beta_t, beta_s
 
-    def _clear_the_ground(self, swing, hip, pelvis, span, t, q, qd, qdd, mask) -> float:
+    def _clear_the_ground(self, swing, hip, pelvis, span, t, q, qd, qdd, rows) -> float:
         """Lift a swing foot that the splines would drag through the ground; returns the lift.
 
         The swing leg's joints get δq·k·s(τ), with δq the joint change that raises the ankle
@@ -559,10 +569,9 @@ class WalkSolver:
         two derivatives, so the walk stays C² there and every critical point keeps its posture.
         """
         columns = list(LEG_COLUMNS[swing])
-        rows = np.flatnonzero(mask)
-        local = q[rows]
+        local = q[rows].copy()
         _, _, lowest, beta_t, beta_s = self._swing_sole(swing, hip, pelvis, local)
-        if lowest.min() >= -GROUND_TOLERANCE_M or len(rows) < 3:
+        if len(t) < 3 or lowest.min() >= -GROUND_TOLERANCE_M:
             return 0.0
         g = self.geometry[swing]
         i = int(np.argmin(lowest))
@@ -599,9 +608,9 @@ class WalkSolver:
             lift += step
             local[:, columns] += step * bump[:, None] * per_metre
             _, _, lowest, _, _ = self._swing_sole(swing, hip, pelvis, local)
-        q[np.ix_(rows, columns)] = local[:, columns]
-        qd[np.ix_(rows, columns)] += lift * bump_d[:, None] * per_metre
-        qdd[np.ix_(rows, columns)] += lift * bump_dd[:, None] * per_metre
+        q[rows, columns] = local[:, columns]
+        qd[rows, columns] += lift * bump_d[:, None] * per_metre
+        qdd[rows, columns] += lift * bump_dd[:, None] * per_metre
         return lift
 
     def _hang_samples(self, stance: str, sole_x: float, q, qd, qdd):
@@ -793,6 +802,13 @@ class WalkSolver:
                     f"interval '{spec.intervals[walk.interval[i]].name}': the {side} sole goes "
                     f"{-lowest[i] * 1000:.1f} mm below the ground at t = {walk.t[i]:.2f} s"
                 )
+
+
+def _rows_of(interval: np.ndarray, first: int, stop: int) -> slice:
+    """The samples of sub-intervals first..stop − 1: one run, as `interval` never decreases."""
+    return slice(
+        int(np.searchsorted(interval, first, "left")), int(np.searchsorted(interval, stop, "left"))
+    )
 
 
 def _lowest_sole_drop(g: LegGeometry, pitch: np.ndarray) -> np.ndarray:
