@@ -121,27 +121,29 @@ def zmp_simplified(
     return out
 
 
-# How the other foot closes the loop in a double support (server/walk.py `_closure`).
-CLOSE_SIDE_BY_SIDE, CLOSE_FLAT, CLOSE_EDGE = 0, 1, 2
-# What `close_double_support` reports: solved, or which reach limit sample i broke.
+# How the other foot closes the loop in a double support (server/walk.py `_closure`), or
+# that it is in the air (single support: nothing to close).
+CLOSE_SIDE_BY_SIDE, CLOSE_FLAT, CLOSE_EDGE, IN_THE_AIR = 0, 1, 2, 3
+# What `stand_and_close` reports: solved, or which reach limit sample i broke.
 CLOSED, ANKLE_OUT_OF_REACH, EDGE_OUT_OF_REACH = 0, 1, 2
 
 
 @numba.njit(cache=True, nogil=True)
-def close_double_support(
+def stand_and_close(
     case, ref_pitch, joints, ref_cols, oth_cols, ref_edge, ref_legs, oth_legs, target, start
 ):
-    """One double support's kinematics, sample by sample: up the reference leg, then the loop.
+    """The pelvis hung from the standing foot, and in double support the loop closed.
 
-    The per-sample form of the numpy chain it replaced (server/walk.py `_closure`): the
-    reference foot turns by β about its contact edge; its leg follows the joint splines up
-    to the hip and pelvis; the other leg closes the loop — copied from the reference leg
-    (feet side by side), by the hip–knee–ankle triangle to a flat ankle (2.5.1)–(2.5.2),
-    or by the knee–ankle–edge triangle for a foot turning about an edge. Each step is
-    differentiated twice in closed form, as before.
+    Sample by sample, the per-sample form of the numpy chains it replaced (server/walk.py
+    `_closure` and `_hang_samples`): the reference foot turns by β about its contact edge
+    (β = 0, flat, in single support); its leg follows the joint splines up to the hip and
+    pelvis; the other leg then closes the loop — copied from the reference leg (feet side
+    by side), by the hip–knee–ankle triangle to a flat ankle (2.5.1)–(2.5.2), or by the
+    knee–ankle–edge triangle for a foot turning about an edge — or, in the air, is left
+    to its splines. Each step is differentiated twice in closed form.
 
     Args:
-        case: CLOSE_SIDE_BY_SIDE, CLOSE_FLAT or CLOSE_EDGE.
+        case: CLOSE_SIDE_BY_SIDE, CLOSE_FLAT, CLOSE_EDGE or IN_THE_AIR.
         ref_pitch: (3, N) the reference foot's pitch, rate, acceleration.
         joints: (3, N, 6) the six leg joints' splines (q, q̇, q̈), modified in place.
         ref_cols, oth_cols: (3,) hip, knee, ankle columns of each leg in `joints`.
@@ -204,6 +206,8 @@ def close_double_support(
             for k in range(3):
                 for j in range(3):
                     joints[k, i, oth_cols[j]] = joints[k, i, ref_cols[j]]
+        elif case == IN_THE_AIR:
+            continue
         elif case == CLOSE_FLAT:
             rx, rz = target[0] - hx, target[1] - hz
             dist = np.hypot(rx, rz)

@@ -616,26 +616,20 @@ class WalkSolver:
     def _hang_samples(self, stance: str, sole_x: float, q, qd, qdd):
         """Pelvis placement and its rates over samples, the stance foot flat and still."""
         g = self.geometry[stance]
-        hip_c, knee_c, ankle_c = LEG_COLUMNS[stance]
-        beta_s, rate_s, acc_s = -q[:, ankle_c], -qd[:, ankle_c], -qdd[:, ankle_c]
-        beta_t, rate_t, acc_t = (
-            beta_s - q[:, knee_c],
-            rate_s - qd[:, knee_c],
-            acc_s - qdd[:, knee_c],
+        legs = np.stack([q[:, LEGS], qd[:, LEGS], qdd[:, LEGS]])
+        _, _, _, hip, pelvis, _ = _walk_kernels.stand_and_close(
+            _walk_kernels.IN_THE_AIR,
+            np.zeros((3, len(q))),
+            legs,
+            np.array([LEGS.index(c) for c in LEG_COLUMNS[stance]]),
+            np.array([LEGS.index(c) for c in LEG_COLUMNS[other(stance)]]),
+            np.array([sole_x, g.sole_forward_m, g.ankle_height_m]),
+            np.array([g.thigh_m, g.shank_m]),
+            np.zeros(2),
+            np.zeros(3),
+            np.zeros(2),
         )
-        ankle = np.broadcast_to(self._flat_ankle(stance, sole_x), (len(q), 2))
-        zero = np.zeros(len(q))
-        hip, hip_d, hip_dd = _up_the_leg(
-            ankle, zero[:, None], zero[:, None], g, (beta_s, rate_s, acc_s), (beta_t, rate_t, acc_t)
-        )
-        return (
-            hip,
-            hip_d,
-            hip_dd,
-            beta_t - q[:, hip_c],
-            rate_t - qd[:, hip_c],
-            acc_t - qdd[:, hip_c],
-        )
+        return hip[0], hip[1], hip[2], pelvis[0], pelvis[1], pelvis[2]
 
     def _close_double_support(self, segment, knot_t, knots_q, velocity, samples):
         """One double support: the reference foot's chain from the splines, the loop closed.
@@ -710,7 +704,7 @@ class WalkSolver:
     def _closure(self, segment, ref, oth, ref_pitch, joints, ref_cols, oth_cols, at):
         """Kinematics of one double support given the reference foot's pitch and the splines.
 
-        The per-sample work is one compiled pass (`_walk_kernels.close_double_support`);
+        The per-sample work is one compiled pass (`_walk_kernels.stand_and_close`);
         here the contact geometry is set up and a broken reach limit becomes a GaitError.
         """
         g_r, g_o = self.geometry[ref], self.geometry[oth]
@@ -730,7 +724,7 @@ class WalkSolver:
             dx, dz = rotate_sagittal(np.asarray(segment.start.foot_pitch[oth]), *edge_o)
             start[:] = (c_oth.edge_x - float(dx), -float(dz))
         stacked = np.array(joints, dtype=float)  # (3, N, 6), a copy the kernel writes into
-        status, i, distance, hip, pelvis, o_pitch = _walk_kernels.close_double_support(
+        status, i, distance, hip, pelvis, o_pitch = _walk_kernels.stand_and_close(
             case,
             np.array(ref_pitch, dtype=float),
             stacked,
@@ -819,21 +813,3 @@ def _lowest_sole_drop(g: LegGeometry, pitch: np.ndarray) -> np.ndarray:
     c, s = np.cos(pitch), np.sin(pitch)
     z = -g.ankle_height_m
     return np.minimum(-s * g.heel_m + c * z, -s * g.toe_m + c * z)
-
-
-def _link_vectors(beta, beta_d, beta_dd, length):
-    """A link of `length` pointing along its −z at pitch β: vector, rate, acceleration."""
-    d = down(beta)
-    e = np.stack([-np.cos(beta), np.sin(beta)], -1)
-    return (
-        length * d,
-        length * beta_d[:, None] * e,
-        length * (beta_dd[:, None] * e - (beta_d**2)[:, None] * d),
-    )
-
-
-def _up_the_leg(ankle, ankle_d, ankle_dd, g, shank, thigh):
-    """Hip motion from the ankle's, going up the shank then the thigh (pitch triples)."""
-    s, sd, sdd = _link_vectors(*shank, g.shank_m)
-    t, td, tdd = _link_vectors(*thigh, g.thigh_m)
-    return ankle - s - t, ankle_d - sd - td, ankle_dd - sdd - tdd
