@@ -393,20 +393,21 @@ class NonFiniteResultError(BipedWorkbenchError):
     """A result with NaN or Infinity in it: refused (422) rather than sent as null."""
 
 
-def _first_non_finite(content: Any, where: str = "", seen: set[int] | None = None) -> str | None:
-    """Where the first NaN or Infinity in a JSON-bound value is, or None.
+def _first_non_finite(content: Any, seen: set[int] | None = None) -> str | None:
+    """Where the first NaN or Infinity in a JSON-bound value is (a path such as
+    `.torque[2][4]`), or None.
 
     Numpy arrays are checked whole; a list or dict shared by many samples (the walk's
-    support polygons) is visited once.
+    support polygons) is visited once; the path is only spelled out once something is found.
     """
     if isinstance(content, float):
-        return None if math.isfinite(content) else where
+        return None if math.isfinite(content) else ""
     if isinstance(content, np.ndarray | np.floating):
         array = np.asarray(content)
         if array.dtype.kind not in "fc" or np.all(np.isfinite(array)):
             return None
         index = np.argwhere(~np.isfinite(array))[0]
-        return where + "".join(f"[{i}]" for i in index)
+        return "".join(f"[{i}]" for i in index)
     if not isinstance(content, dict | list | tuple):
         return None
     seen = set() if seen is None else seen
@@ -420,12 +421,30 @@ def _first_non_finite(content: Any, where: str = "", seen: set[int] | None = Non
             return None  # lists of names (phase, support) hold no numbers
         items = enumerate(content)
     for key, value in items:
-        found = _first_non_finite(
-            value, f"{where}.{key}" if isinstance(key, str) else f"{where}[{key}]", seen
-        )
+        if id(value) in seen:
+            continue  # a shared list already checked (cheaper than the call)
+        found = _first_non_finite(value, seen)
         if found is not None:
-            return found
+            return (f".{key}" if isinstance(key, str) else f"[{key}]") + found
     return None
+
+
+def _serialise_shared_once(content: Any) -> Any:
+    """`content` with every list that many entries of a list share replaced by one orjson
+    Fragment of its JSON: the walk's support polygon is one of a few lists repeated over
+    thousands of samples, and formatting its numbers once each is most of its cost. The
+    bytes orjson writes are the same."""
+    if isinstance(content, dict):
+        return {key: _serialise_shared_once(value) for key, value in content.items()}
+    if not (isinstance(content, list) and len(content) > 1 and isinstance(content[0], list)):
+        return content
+    fragments: dict[int, orjson.Fragment] = {}
+    for item in content:
+        if id(item) not in fragments:
+            fragments[id(item)] = orjson.Fragment(orjson.dumps(item))
+    if len(fragments) == len(content):
+        return content  # nothing shared
+    return [fragments[id(item)] for item in content]
 
 
 class NumpyJSONResponse(JSONResponse):
@@ -444,7 +463,7 @@ class NumpyJSONResponse(JSONResponse):
                 f"the result has a non-finite value at {where.lstrip('.') or 'top level'}; "
                 f"the input is degenerate"
             )
-        return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
+        return orjson.dumps(_serialise_shared_once(content), option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 class BodySizeLimit:

@@ -9,6 +9,7 @@ import re
 
 import httpx
 import numpy as np
+import orjson
 import pytest
 from fastapi.testclient import TestClient
 
@@ -233,6 +234,19 @@ def test_the_json_response_refuses_nan_rather_than_writing_null():
     with pytest.raises(NonFiniteResultError, match=r"summary\.max\.waist"):
         NumpyJSONResponse({"summary": {"max": {"waist": math.inf}}})
     assert NumpyJSONResponse({"t": np.arange(3.0)}).body == b'{"t":[0.0,1.0,2.0]}'
+    polygon = [[0.0, 0.0], [math.nan, 1.0]]  # one list shared by every sample, as the walk's
+    with pytest.raises(NonFiniteResultError, match=r"support_polygon\[0\]\[1\]\[0\]"):
+        NumpyJSONResponse({"support_polygon": [polygon, polygon]})
+
+
+def test_the_json_response_writes_the_bytes_orjson_writes():
+    """Shared support polygons serialised once each (orjson Fragments) give the very bytes of
+    a plain orjson dump of the walk."""
+    content = api._default_walk(20.0).to_json_dict()
+    polygons = content["support_polygon"]
+    assert len({id(p) for p in polygons}) < len(polygons) / 10  # the shortcut is exercised
+    plain = orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
+    assert NumpyJSONResponse(content).body == plain
 
 
 def test_a_non_finite_result_becomes_422_not_500_or_null(client, monkeypatch):
