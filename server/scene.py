@@ -333,6 +333,8 @@ class Session:
         # them is not taken for edits.
         self._setting_sliders = False
         self._last_plot = 0.0
+        self._plot_cache_key: tuple[Any, ...] | None = None
+        self._plot_cache: dict[str, tuple[np.ndarray, ...]] = {}
         self.before_repair: GaitSolution | None = None
         self._showing_before = False
         self.view = RobotView(client)
@@ -711,6 +713,27 @@ class Session:
             )
 
     def _plot_data(self, key: str, cursor: int | None = None) -> tuple[np.ndarray, ...]:
+        t, *columns = self._plot_columns(key)
+        marker = np.full(len(t), np.nan)
+        if cursor is not None:
+            step = max(1, len(self.solution.walk.t) // PLOT_POINTS)
+            k = min(len(t) - 1, cursor // step)
+            marker[k] = columns[0][k]
+        return (t, *columns, marker)
+
+    def _plot_columns(self, key: str) -> tuple[np.ndarray, ...]:
+        """A plot's time axis and curves, computed once per walk: the cursor moves every
+        second while the curves only change with the walk (or the before-repair overlay)."""
+        # The objects themselves, compared by identity: an id could be reused by a new walk.
+        shown = (self.solution, self._showing_before, self.before_repair)
+        cached = self._plot_cache_key
+        if cached is None or any(a is not b for a, b in zip(cached, shown, strict=True)):
+            self._plot_cache_key, self._plot_cache = shown, {}
+        if key not in self._plot_cache:
+            self._plot_cache[key] = self._compute_plot_columns(key)
+        return self._plot_cache[key]
+
+    def _compute_plot_columns(self, key: str) -> tuple[np.ndarray, ...]:
         s = self.solution
         step = max(1, len(s.walk.t) // PLOT_POINTS)
         rows = slice(0, None, step)
@@ -735,11 +758,7 @@ class Session:
             low = np.array([p[:, axis].min() for p in s.support_polygon[rows]])
             high = np.array([p[:, axis].max() for p in s.support_polygon[rows]])
             columns = [s.zmp[rows, axis], s.com[rows, axis], low, high]
-        marker = np.full(len(t), np.nan)
-        if cursor is not None:
-            k = min(len(t) - 1, cursor // step)
-            marker[k] = columns[0][k]
-        return (t, *columns, marker)
+        return (t, *columns)
 
     def _envelope_plot(self, gui) -> viser.GuiUplotHandle:
         """Each joint's speed frontier over the actuator's speed–torque line and torque limits."""
