@@ -755,8 +755,12 @@ class Session:
             columns = [1000 * s.margin[rows], before]
         else:
             axis = 0 if key == "x" else 1
-            low = np.array([p[:, axis].min() for p in s.support_polygon[rows]])
-            high = np.array([p[:, axis].max() for p in s.support_polygon[rows]])
+            # A walk has a few distinct polygons, each shared by many samples: bound each once.
+            bounds: dict[int, tuple[float, float]] = {}
+            for polygon in s.support_polygon[rows]:
+                if id(polygon) not in bounds:
+                    bounds[id(polygon)] = (polygon[:, axis].min(), polygon[:, axis].max())
+            low, high = np.array([bounds[id(p)] for p in s.support_polygon[rows]]).T
             columns = [s.zmp[rows, axis], s.com[rows, axis], low, high]
         return (t, *columns)
 
