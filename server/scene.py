@@ -18,11 +18,13 @@ import shutil
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
 import viser
+import viser.transforms as vtf
 import viser.uplot
 import yourdfpy
 from viser.extras import ViserUrdf
@@ -123,6 +125,66 @@ def _set(data: dict, path: tuple[str, ...], value: Any) -> None:
     data[path[-1]] = value
 
 
+@dataclass(frozen=True)
+class JointFrame:
+    """A revolute joint's frame in the scene: it turns about its axis from its rest pose."""
+
+    handle: Any
+    rest_wxyz: np.ndarray  # the joint origin's rotation in its parent, (w, x, y, z)
+    axis: np.ndarray  # unit axis in the joint origin's frame
+    column: int  # the joint's column in JOINT_NAMES order
+
+
+def revolute_frames(viser_urdf: ViserUrdf) -> list[JointFrame]:
+    """The scene frames of a ViserUrdf's revolute joints, for posing them directly.
+
+    `ViserUrdf.update_cfg` re-runs yourdfpy's forward kinematics over trimesh's scene graph
+    and sets every joint frame's rotation and position, fixed joints included, every frame
+    of every session (its share of a loaded server's CPU was 6 %). A revolute joint's frame
+    in its parent is origin · R(axis, q): its position never changes, and its rotation is
+    the origin's times the axis-angle quaternion. This reads the joints and frame handles
+    ViserUrdf keeps (`_joint_map_values`, `_joint_frames`, viser 1.x);
+    tests/test_scene_pose.py checks the poses against `update_cfg`'s.
+    """
+    frames = []
+    for joint, handle in zip(viser_urdf._joint_map_values, viser_urdf._joint_frames, strict=True):
+        if joint.type not in ("revolute", "continuous"):
+            continue
+        origin = np.eye(4) if joint.origin is None else joint.origin
+        axis = np.asarray(joint.axis, dtype=float)
+        frames.append(
+            JointFrame(
+                handle,
+                vtf.SO3.from_matrix(origin[:3, :3]).wxyz,
+                axis / np.linalg.norm(axis),
+                JOINT_NAMES.index(joint.name),
+            )
+        )
+    return frames
+
+
+def pose_revolute_frames(frames: list[JointFrame], q: np.ndarray) -> None:
+    """Set each frame's rotation for joint positions q (JOINT_NAMES order) [rad]."""
+    for frame in frames:
+        half = 0.5 * float(q[frame.column])
+        turn = np.array([np.cos(half), *(np.sin(half) * frame.axis)])
+        frame.handle.wxyz = _quaternion_product(frame.rest_wxyz, turn)
+
+
+def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (w, x, y, z) quaternions: the rotation a then, in a's frame, b."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
 class RobotView:
     """The robot and its balance markers in one client's scene."""
 
@@ -140,7 +202,7 @@ class RobotView:
         client.camera.position = (0.55, -1.25, 0.75)
         client.camera.look_at = (0.3, 0.0, 0.3)
         self.urdf: ViserUrdf | None = None
-        self.order: list[int] = []
+        self.joint_frames: list[JointFrame] = []
         self.base = self.scene.add_frame("/biped", show_axes=False)
         self.zmp = self.scene.add_icosphere("/zmp", radius=0.008, color=(220, 40, 40))
         self.com = self.scene.add_icosphere("/com", radius=0.008, color=(40, 90, 220))
@@ -162,8 +224,7 @@ class RobotView:
             self.urdf.remove()
         urdf = yourdfpy.URDF.load(str(_urdf_on_disk(params)))
         self.urdf = ViserUrdf(self.client, urdf, root_node_name="/biped")
-        actuated = list(urdf.actuated_joint_names)
-        self.order = [JOINT_NAMES.index(name) for name in actuated]
+        self.joint_frames = revolute_frames(self.urdf)
         sole = params.sole
         for side, box in self.soles.items():
             box.remove()
@@ -217,8 +278,7 @@ class RobotView:
         with self.client.atomic():
             self.base.position = base[:3]
             self.base.wxyz = base[3:]
-            if self.urdf is not None:
-                self.urdf.update_cfg(solution.walk.q[i, self.order])
+            pose_revolute_frames(self.joint_frames, solution.walk.q[i])
             zmp, com = solution.zmp[i], solution.com[i]
             self.zmp.position = (zmp[0], zmp[1], 0.003)
             self.com.position = (com[0], com[1], 0.003)
