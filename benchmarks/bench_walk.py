@@ -17,14 +17,19 @@ import platform
 import statistics
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+import uvicorn
+from fastapi import FastAPI
+from fastapi.responses import Response
 
 from robot_description import JOINT_NAMES, default_parameters
+from server.api import NumpyJSONResponse
 from server.dynamics import floating_base_state
 from server.gait_spec import default_gait
 from server.solver import robot_model, solve_gait
@@ -103,6 +108,36 @@ def http_times(rates, repeats: int) -> dict[float, float]:
         server.wait(timeout=10)
 
 
+def http_parts(params, gait, rate_hz: float, repeats: int) -> tuple[float, float, int]:
+    """Where the HTTP time beyond the solve goes: rendering the response (the API's own
+    `NumpyJSONResponse`, non-finite scan included) and moving those bytes over loopback
+    (the same bytes served ready-made by a bare uvicorn app in a thread of this process)."""
+    solution = solve_gait(params, gait, rate_hz)
+    render = median_time(lambda: NumpyJSONResponse(solution.to_json_dict()), repeats)
+    body = NumpyJSONResponse(solution.to_json_dict()).body
+    app = FastAPI()
+    app.post("/bytes")(lambda: Response(body, media_type="application/json"))
+    port = free_port()
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        while not server.started:
+            time.sleep(0.05)
+
+        def post():
+            request = urllib.request.Request(f"http://127.0.0.1:{port}/bytes", data=b"{}")
+            with urllib.request.urlopen(request, timeout=60) as response:
+                response.read()
+
+        post()
+        transport = median_time(post, repeats)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+    return render, transport, len(body)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
@@ -122,6 +157,11 @@ def main() -> int:
             f"walk {rate:6.0f} Hz ({n} samples): solve {solve * 1e3:7.1f} ms | pinocchio floor "
             f"(rnea + centerOfMass) {floor * 1e3:7.1f} ms | ratio {solve / floor:4.2f} (target ≤ 1.5) | "
             f"HTTP POST /api/gait {http[rate] * 1e3:7.1f} ms, ratio {http[rate] / floor:4.2f} (target ≤ 2)"
+        )
+        render, transport, size = http_parts(params, gait, rate, args.repeats)
+        print(
+            f"    of the HTTP time: rendering the JSON {render * 1e3:.1f} ms, moving its "
+            f"{size / 1e6:.1f} MB over loopback {transport * 1e3:.1f} ms"
         )
     return 0
 
