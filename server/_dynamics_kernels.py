@@ -72,3 +72,83 @@ def unpack_wrench(tau, origin, pitch, v_index):
         for j in range(len(v_index)):
             joints[i, j] = tau[i, v_index[j]]
     return force, moment, joints
+
+
+@numba.njit(cache=True, nogil=True)
+def split_ground_wrench(
+    force, moment, right_lower, right_upper, left_lower, left_upper, right_on, left_on
+):
+    """The ground wrench split between the feet, sample by sample (see dynamics.py).
+
+    The same steps as the numpy version it replaced, per sample: a foot alone takes it all
+    at the ZMP; in double support the right foot's share α is the one nearest ½ that keeps
+    both centres of pressure inside their boxes (each bound on α is linear per axis), and
+    each CoP the one nearest its box's centre with α·c_r + (1 − α)·c_l = ZMP.
+
+    Returns:
+        right force, right moment, left force, left moment (N, 3) — moments about the world
+        origin — and the right and left centres of pressure (N, 2).
+    """
+    n = len(force)
+    f_right, n_right = np.zeros((n, 3)), np.zeros((n, 3))
+    f_left, n_left = np.zeros((n, 3)), np.zeros((n, 3))
+    cop_right, cop_left = np.zeros((n, 2)), np.zeros((n, 2))
+    for i in range(n):
+        fz = force[i, 2]
+        px, py = -moment[i, 1] / fz, moment[i, 0] / fz
+        free = moment[i, 2] - (px * force[i, 1] - py * force[i, 0])  # vertical, about the ZMP
+        alpha = 1.0 if right_on[i] else 0.0
+        c_r = np.zeros(2)
+        c_l = np.zeros(2)
+        if right_on[i] and not left_on[i]:
+            c_r[0], c_r[1] = px, py
+        elif left_on[i] and not right_on[i]:
+            c_l[0], c_l[1] = px, py
+        elif right_on[i] and left_on[i]:
+            p = (px, py)
+            low, high = 0.0, 1.0
+            for axis in range(2):
+                # α·(r − l) + l must hold p between the boxes' lower and upper edges.
+                for is_upper in (False, True):
+                    if is_upper:
+                        slope = right_upper[i, axis] - left_upper[i, axis]
+                        gap = p[axis] - left_upper[i, axis]
+                    else:
+                        slope = right_lower[i, axis] - left_lower[i, axis]
+                        gap = p[axis] - left_lower[i, axis]
+                    if abs(slope) <= 1e-12:
+                        continue
+                    bound = gap / slope
+                    if (slope > 0) == is_upper:
+                        low = max(low, bound)
+                    else:
+                        high = min(high, bound)
+            # Nearest ½ if the bounds leave room, else the middle of the (empty) range.
+            a = min(max(0.5, low), high) if low <= high else min(max(0.5 * (low + high), 0.0), 1.0)
+            a = min(max(a, 1e-9), 1 - 1e-9)
+            alpha = a
+            for axis in range(2):
+                r_lo, r_hi = right_lower[i, axis], right_upper[i, axis]
+                l_lo, l_hi = left_lower[i, axis], left_upper[i, axis]
+                m_r, m_l = 0.5 * (r_lo + r_hi), 0.5 * (l_lo + l_hi)
+                lam = (p[axis] - a * m_r - (1 - a) * m_l) / (a**2 + (1 - a) ** 2)
+                x_r = m_r + a * lam
+                # Keep c_r in its box and c_l = (p − α c_r)/(1 − α) in its box where possible.
+                lo = max(r_lo, (p[axis] - (1 - a) * l_hi) / a)
+                hi = min(r_hi, (p[axis] - (1 - a) * l_lo) / a)
+                x_r = min(max(x_r, min(lo, hi)), max(lo, hi))
+                c_r[axis] = x_r
+                c_l[axis] = (p[axis] - a * x_r) / (1 - a)
+        share_left = 1.0 - alpha if left_on[i] else 0.0
+        for share, c, f_out, n_out, cop in (
+            (alpha, c_r, f_right, n_right, cop_right),
+            (share_left, c_l, f_left, n_left, cop_left),
+        ):
+            fx, fy, f_z = force[i, 0] * share, force[i, 1] * share, force[i, 2] * share
+            f_out[i, 0], f_out[i, 1], f_out[i, 2] = fx, fy, f_z
+            # The CoP (on the ground, z = 0) × f, plus the free moment's share.
+            n_out[i, 0] = c[1] * f_z
+            n_out[i, 1] = -c[0] * f_z
+            n_out[i, 2] = c[0] * fy - c[1] * fx + free * share
+            cop[i, 0], cop[i, 1] = c[0], c[1]
+    return f_right, n_right, f_left, n_left, cop_right, cop_left

@@ -25,7 +25,6 @@ import pinocchio as pin
 
 from robot_description import JOINT_NAMES
 from server import _dynamics_kernels
-from server.kinematics import cross
 
 
 @dataclass(frozen=True)
@@ -148,76 +147,18 @@ def split_ground_wrench(
         Per foot: force (N, 3), moment about the world origin (N, 3), centre of pressure
         (N, 2). The feet's wrenches sum to the total exactly.
     """
-    right, left = "right", "left"
-    n = len(force)
-    fz = force[:, 2]
-    zmp = np.empty((n, 2))
-    zmp[:, 0], zmp[:, 1] = -moment[:, 1] / fz, moment[:, 0] / fz
-    # Free moment about the ZMP (vertical only, by the ZMP's definition).
-    free = moment[:, 2] - (zmp[:, 0] * force[:, 1] - zmp[:, 1] * force[:, 0])
-
-    alpha = np.where(share[right], 1.0, 0.0)  # right foot's share
-    both = share[right] & share[left]
-    cop = {side: np.zeros((n, 2)) for side in (right, left)}
-    for side in (right, left):
-        only = share[side] & ~share[right if side == left else left]
-        cop[side][only] = zmp[only]
-
-    if np.any(both):
-        r_lo, r_hi = regions[right].lower[both], regions[right].upper[both]
-        l_lo, l_hi = regions[left].lower[both], regions[left].upper[both]
-        p = zmp[both]
-        # p ∈ α·R + (1 − α)·L per axis: α·(r − l) + l ⊂ bounds, linear in α.
-        low = np.zeros(len(p))
-        high = np.ones(len(p))
-        for axis in (0, 1):
-            a_lo, a_hi = r_lo[:, axis] - l_lo[:, axis], r_hi[:, axis] - l_hi[:, axis]
-            # lower bound: α·a_lo + l_lo ≤ p ; upper: α·a_hi + l_hi ≥ p
-            for slope, offset, is_upper in (
-                (a_lo, l_lo[:, axis], False),
-                (a_hi, l_hi[:, axis], True),
-            ):
-                gap = p[:, axis] - offset
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    bound = gap / slope
-                if is_upper:  # α·slope ≥ gap
-                    low = np.where(slope > 1e-12, np.maximum(low, bound), low)
-                    high = np.where(slope < -1e-12, np.minimum(high, bound), high)
-                else:  # α·slope ≤ gap
-                    high = np.where(slope > 1e-12, np.minimum(high, bound), high)
-                    low = np.where(slope < -1e-12, np.maximum(low, bound), low)
-        feasible = low <= high
-        a = np.where(feasible, np.clip(0.5, low, high), np.clip(0.5 * (low + high), 0.0, 1.0))
-        a = np.clip(a, 1e-9, 1 - 1e-9)
-        alpha[both] = a
-        # Per axis, CoPs with α·c_r + (1 − α)·c_l = p, nearest their regions' centres.
-        c_r = np.zeros_like(p)
-        c_l = np.zeros_like(p)
-        for axis in (0, 1):
-            m_r = 0.5 * (r_lo[:, axis] + r_hi[:, axis])
-            m_l = 0.5 * (l_lo[:, axis] + l_hi[:, axis])
-            lam = (p[:, axis] - a * m_r - (1 - a) * m_l) / (a**2 + (1 - a) ** 2)
-            x_r = m_r + a * lam
-            # Keep c_r in its box and c_l = (p − α c_r)/(1 − α) in its box where possible.
-            lo = np.maximum(r_lo[:, axis], (p[:, axis] - (1 - a) * l_hi[:, axis]) / a)
-            hi = np.minimum(r_hi[:, axis], (p[:, axis] - (1 - a) * l_lo[:, axis]) / a)
-            # (lo > hi only by rounding when α sits on its bound, or when the ZMP is outside.)
-            x_r = np.clip(x_r, np.minimum(lo, hi), np.maximum(lo, hi))
-            c_r[:, axis] = x_r
-            c_l[:, axis] = (p[:, axis] - a * x_r) / (1 - a)
-        cop[right][both] = c_r
-        cop[left][both] = c_l
-
-    shares = {right: alpha, left: np.where(share[left], 1.0 - alpha, 0.0)}
-    forces, moments = {}, {}
-    for side in (right, left):
-        f = force * shares[side][:, None]
-        point = np.zeros((n, 3))
-        point[:, :2] = cop[side]
-        moments[side] = cross(point, f)
-        moments[side][:, 2] += free * shares[side]
-        forces[side] = f
-    return forces, moments, cop
+    # One compiled pass per sample (server/_dynamics_kernels.py), same steps as described.
+    f_r, n_r, f_l, n_l, cop_r, cop_l = _dynamics_kernels.split_ground_wrench(
+        force,
+        moment,
+        regions["right"].lower,
+        regions["right"].upper,
+        regions["left"].lower,
+        regions["left"].upper,
+        share["right"],
+        share["left"],
+    )
+    return {"right": f_r, "left": f_l}, {"right": n_r, "left": n_l}, {"right": cop_r, "left": cop_l}
 
 
 def contact_torques(
