@@ -496,10 +496,15 @@ class WalkSolver:
             )
             hip[segment_rows], hip_d[segment_rows], hip_dd[segment_rows] = hang[:3]
             pelvis[segment_rows], pelvis_d[segment_rows], pelvis_dd[segment_rows] = hang[3:]
+            # Where the swing sole stays above the ground nothing is lifted: found for the
+            # whole segment at once (a lift moves only its own sub-interval's swing leg).
+            _, _, lowest, _, _ = self._swing_sole(other(stance), hang[0], hang[3], q[segment_rows])
             for k in range(ka, kb):
                 # One sub-interval at a time, so the lift is local and every knot is kept.
                 rows = _rows_of(interval, k, k + 1)
                 sub = slice(rows.start - segment_rows.start, rows.stop - segment_rows.start)
+                if rows.stop - rows.start < 3 or lowest[sub].min() >= -GROUND_TOLERANCE_M:
+                    continue
                 lift = self._clear_the_ground(
                     other(stance),
                     hang[0][sub],
