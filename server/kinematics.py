@@ -110,7 +110,7 @@ class TreeKinematics:
                 acceleration and CoM velocity (else those dicts are empty).
         """
         count = self.model.njoints  # index 0 (the universe) is unused
-        stores = _tree_kernel.tree_motion(
+        stores = _tree_kernel.tree_motion(  # type: ignore[call-arg]  # numba stubs see a Dispatcher
             self._parents,
             self._columns,
             self._axes,
