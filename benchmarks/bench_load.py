@@ -44,16 +44,36 @@ CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 @dataclass
 class ProcessSample:
-    """CPU time, resident memory and thread count of a process at one instant."""
+    """CPU time, resident memory and thread count of a process and its descendants."""
 
     wall_s: float
     cpu_s: float
     rss_bytes: int
     threads: int
+    processes: int = 1
 
 
-def sample_process(pid: int) -> ProcessSample:
-    """Read /proc/<pid>/stat (utime + stime) and /proc/<pid>/status (VmRSS, Threads)."""
+def descendants(pid: int) -> list[int]:
+    """Every process below `pid`, so that work moved to a child process is still counted."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:  # the process ended meanwhile
+            continue
+        ppid = int(stat[stat.rindex(")") + 2 :].split()[1])
+        children.setdefault(ppid, []).append(int(entry.name))
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found
+
+
+def _sample_one(pid: int) -> tuple[float, int, int]:
     stat = Path(f"/proc/{pid}/stat").read_text()
     fields = stat[stat.rindex(")") + 2 :].split()
     cpu_s = (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime (fields 14, 15)
@@ -63,7 +83,21 @@ def sample_process(pid: int) -> ProcessSample:
             rss_bytes = int(line.split()[1]) * 1024
         elif line.startswith("Threads:"):
             threads = int(line.split()[1])
-    return ProcessSample(time.monotonic(), cpu_s, rss_bytes, threads)
+    return cpu_s, rss_bytes, threads
+
+
+def sample_process(pid: int) -> ProcessSample:
+    """The server's whole process tree: /proc/<pid>/stat (utime + stime) and /status (VmRSS,
+    Threads) summed over the server and its descendants."""
+    cpu_s, rss_bytes, threads = _sample_one(pid)
+    processes = 1
+    for child in descendants(pid):
+        try:
+            c, r, t = _sample_one(child)
+        except OSError:
+            continue
+        cpu_s, rss_bytes, threads, processes = cpu_s + c, rss_bytes + r, threads + t, processes + 1
+    return ProcessSample(time.monotonic(), cpu_s, rss_bytes, threads, processes)
 
 
 def session_threads(pid: int) -> int | None:
@@ -266,6 +300,10 @@ def report(result: dict) -> bool:
     errors = single["errors"] + many["errors"] + ([] if result["alive"] else ["server exited"])
     print(f"path measured: {result['path']} (the app's relay, as the browser connects)")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
+    print(
+        f"server CPU and RSS: summed over its {result['idle'].processes} process(es), the server"
+        " and any it started (pages they share counted in each)"
+    )
     for name, figures in (("1 session", single), (f"{many['sessions']} sessions", many)):
         print(
             f"{name:>12}: edit-to-update median {figures['median_ms']:7.1f} ms, "
