@@ -16,6 +16,28 @@ from robot_description import (
 from server import __version__
 
 
+def _freeze_startup_objects() -> None:
+    """Solve the default walk once, then keep what exists from the collector's full scans.
+
+    Under a class's load the cyclic garbage collector's full collections paused every
+    thread for 70–250 ms each, about ten times a minute, scanning the libraries' objects
+    (pinocchio, numba, viser, pydantic, …) that live as long as the process: those pauses
+    were the slowest edits. Frozen objects are never scanned (nor freed, which they would
+    not be anyway); the warm-up solve loads the compiled kernels and the default robot's
+    models first, so they are frozen too and the first student does not wait for them.
+    """
+    import gc
+
+    from robot_description import default_parameters as robot
+    from server.gait_spec import default_gait
+    from server.scene import SCENE_RATE_HZ
+    from server.solver import solve_gait
+
+    solve_gait(robot(), default_gait(), SCENE_RATE_HZ)
+    gc.collect()
+    gc.freeze()
+
+
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -28,6 +50,7 @@ def _serve(args: argparse.Namespace) -> int:
         scene_port = probe.getsockname()[1]
     workbench = Workbench(host=args.host, port=scene_port)
     app = create_app(scene_port=workbench.port)
+    _freeze_startup_objects()
     shown_host = "localhost" if args.host in ("127.0.0.1", "localhost") else args.host
     print(f"Biped Workbench {__version__}: open http://{shown_host}:{args.port}/", flush=True)
     try:
