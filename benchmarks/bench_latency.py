@@ -31,8 +31,9 @@ RATIO_TARGET = 1.5
 TRIVIAL_PREFIX = "trivial value"
 
 
-def serve_trivial(port: int) -> None:
-    """A bare viser server: one slider, one markdown its callback rewrites."""
+def serve_trivial(port: int, flush: bool) -> None:
+    """A bare viser server: one slider, one markdown its callback rewrites (and, with
+    `flush`, sends at once, as the workbench sends an edit's answer)."""
     import viser
 
     server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
@@ -45,6 +46,8 @@ def serve_trivial(port: int) -> None:
         @slider.on_update
         def _(_) -> None:
             text.content = f"{TRIVIAL_PREFIX} {slider.value:.1f}"
+            if flush:
+                client.flush()
 
     while True:
         time.sleep(3600)
@@ -60,10 +63,10 @@ async def _latencies(client: ViserClient, slider: str, readout: str, edits: int)
     return out
 
 
-async def trivial_latencies(edits: int) -> list[float]:
+async def trivial_latencies(edits: int, flush: bool) -> list[float]:
     port = free_port()
     process = subprocess.Popen(
-        [sys.executable, __file__, "--trivial-server", str(port)],
+        [sys.executable, __file__, "--trivial-server", str(port)] + (["--flush"] if flush else []),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -123,14 +126,21 @@ def summary(values: list[float]) -> tuple[float, float]:
 
 
 async def measure(edits: int) -> dict:
-    trivial = await trivial_latencies(edits)
+    trivial = await trivial_latencies(edits, flush=False)
+    flushed = await trivial_latencies(edits, flush=True)
     relay, direct = await workbench_latencies(edits)
-    return {"trivial": summary(trivial), "relay": summary(relay), "direct": summary(direct)}
+    return {
+        "trivial": summary(trivial),
+        "flushed": summary(flushed),
+        "relay": summary(relay),
+        "direct": summary(direct),
+    }
 
 
 def report(figures: dict) -> bool:
     for name, label in (
         ("trivial", "bare viser, one slider → one markdown"),
+        ("flushed", "the same, flushing its update"),
         ("direct", "workbench at its viser port"),
         ("relay", "workbench through the relay /viser (browser path)"),
     ):
@@ -138,8 +148,13 @@ def report(figures: dict) -> bool:
         print(f"{label:>52}: median {median:7.1f} ms, p95 {p95:7.1f} ms")
     ratio = figures["relay"][0] / figures["trivial"][0]
     print(
-        f"edit-to-update, workbench (relay) / trivial viser, medians: {ratio:6.1f}×   "
+        f"edit-to-update, workbench (relay) / trivial viser, medians: {ratio:6.2f}×   "
         f"target ≤ {RATIO_TARGET:g}×: " + ("met" if ratio <= RATIO_TARGET else "NOT met")
+    )
+    # Like for like: both send their update at once. What the workbench itself adds.
+    print(
+        "edit-to-update, workbench (relay) / trivial viser flushing too, medians: "
+        f"{figures['relay'][0] / figures['flushed'][0]:6.2f}×   (for comparison)"
     )
     return ratio <= RATIO_TARGET
 
@@ -148,9 +163,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--edits", type=int, default=40)
     parser.add_argument("--trivial-server", type=int, metavar="PORT", help=argparse.SUPPRESS)
+    parser.add_argument("--flush", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.trivial_server:
-        serve_trivial(args.trivial_server)
+        serve_trivial(args.trivial_server, args.flush)
         return 0
     return 0 if report(asyncio.run(measure(args.edits))) else 1
 

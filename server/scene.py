@@ -444,6 +444,13 @@ class Session:
             self._solve_and_show(params, gait)
 
     def _solve_and_show(self, params: RobotParameters, gait: GaitSpec) -> None:
+        try:
+            self._solve_and_show_unflushed(params, gait)
+        finally:
+            # The edit's answer goes out now, not at viser's next message window (1/60 s).
+            self.client.flush()
+
+    def _solve_and_show_unflushed(self, params: RobotParameters, gait: GaitSpec) -> None:
         started = time.perf_counter()
         try:
             solution = solve_gait(params, gait, SCENE_RATE_HZ)
