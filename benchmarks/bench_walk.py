@@ -116,7 +116,9 @@ def http_parts(params, gait, rate_hz: float, repeats: int) -> tuple[float, float
     render = median_time(lambda: NumpyJSONResponse(solution.to_json_dict()), repeats)
     body = NumpyJSONResponse(solution.to_json_dict()).body
     app = FastAPI()
-    app.post("/bytes")(lambda: Response(body, media_type="application/json"))
+    # GET, no request body: a body the handler never reads makes uvicorn close the connection
+    # after the response, and the reset could cut a 45 MB response short at the client.
+    app.get("/bytes")(lambda: Response(body, media_type="application/json"))
     port = free_port()
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
@@ -126,8 +128,7 @@ def http_parts(params, gait, rate_hz: float, repeats: int) -> tuple[float, float
             time.sleep(0.05)
 
         def post():
-            request = urllib.request.Request(f"http://127.0.0.1:{port}/bytes", data=b"{}")
-            with urllib.request.urlopen(request, timeout=60) as response:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/bytes", timeout=60) as response:
                 response.read()
 
         post()
