@@ -361,6 +361,11 @@ class EditTracker:
     def busy(self) -> bool:
         return self._count > 0
 
+    @property
+    def alone(self) -> bool:
+        """At most one session (the caller's) has an edit waiting or being solved."""
+        return self._count <= 1
+
 
 class Session:
     """One browser tab: its robot, its gait, its last good walk, its playback and panel."""
@@ -447,8 +452,12 @@ class Session:
         try:
             self._solve_and_show_unflushed(params, gait)
         finally:
-            # The edit's answer goes out now, not at viser's next message window (1/60 s).
-            self.client.flush()
+            # A lone edit's answer goes out now, not at viser's next message window (1/60 s).
+            # Under a class's storm of edits the windows batch the messages instead: flushing
+            # every answer then lengthened the slowest edits (30 sessions, p95 137–219 ms
+            # against 145 ms without).
+            if self._edits.alone:
+                self.client.flush()
 
     def _solve_and_show_unflushed(self, params: RobotParameters, gait: GaitSpec) -> None:
         started = time.perf_counter()
