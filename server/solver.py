@@ -220,6 +220,14 @@ def _polygons(walk: WalkKinematics, regions) -> tuple[list[np.ndarray], np.ndarr
     return hulls, index
 
 
+def _per_sample(hulls: list[np.ndarray], index: np.ndarray) -> list[np.ndarray]:
+    """`[hulls[k] for k in index]`, the samples sharing the hull arrays, in one indexing."""
+    table = np.empty(len(hulls), dtype=object)
+    for k, hull in enumerate(hulls):  # item by item: numpy would stack equal-shaped hulls
+        table[k] = hull
+    return table[index].tolist()
+
+
 def solve_gait(params: RobotParameters, spec: GaitSpec, rate_hz: float = 100.0) -> GaitSolution:
     """Solve the walk of `spec` on robot `params`, sampled at `rate_hz`.
 
@@ -307,7 +315,7 @@ def solve_gait(params: RobotParameters, spec: GaitSpec, rate_hz: float = 100.0) 
         com=com,
         zmp=zmp,
         zmp_simplified=zmp_simple,
-        support_polygon=[hulls[k] for k in polygon_index],
+        support_polygon=_per_sample(hulls, polygon_index),
         margin=margin,
         torque=torque,
         power=power,
@@ -330,7 +338,8 @@ def _summary(spec, walk, model, margin, torque, power, zmp, hulls, polygon_index
     walking = [s for s in steps if abs(s) > 1e-6]
 
     def per_joint(values):
-        return {name: float(np.max(np.abs(values[:, k]))) for k, name in enumerate(JOINT_NAMES)}
+        peaks = np.max(np.abs(values), axis=0).tolist()  # one pass over the (N, 7) array
+        return dict(zip(JOINT_NAMES, peaks, strict=True))
 
     return {
         "duration_s": float(spec.duration_s),
