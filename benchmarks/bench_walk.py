@@ -1,8 +1,8 @@
 """Benchmark: solving the default walk, against pinocchio's floor, in process and over HTTP.
 
 Prints, for 100 Hz and 1 kHz: the median time of `solve_gait`, the time pinocchio alone
-takes for `rnea` plus `centerOfMass` over the same samples (the floor), their ratio
-(target ≤ 1.5), and the time of `POST /api/gait` on a real uvicorn server on loopback,
+takes for `rnea` plus `centerOfMass` over the same samples (the floor; the two run in
+turns), their ratio (target ≤ 1.5), and the time of `POST /api/gait` on a real uvicorn server on loopback,
 JSON included (target ≤ 2× the floor).
 
 Run: python benchmarks/bench_walk.py [--repeats N]
@@ -48,8 +48,21 @@ def median_time(function, repeats: int) -> float:
     return statistics.median(times)
 
 
-def pinocchio_floor(params, rate_hz: float, repeats: int) -> float:
-    """rnea + centerOfMass for every sample of the walk, nothing else."""
+def interleaved_medians(first, second, repeats: int) -> tuple[float, float]:
+    """Median times of two functions run in turns, so that a machine getting busier or
+    quieter during the run moves both alike (each is run once first, to warm up)."""
+    first(), second()
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeats):
+        for function, out in ((first, times[0]), (second, times[1])):
+            start = time.perf_counter()
+            function()
+            out.append(time.perf_counter() - start)
+    return statistics.median(times[0]), statistics.median(times[1])
+
+
+def pinocchio_floor(params, rate_hz: float):
+    """A function running rnea + centerOfMass for every sample of the walk, nothing else."""
     model = robot_model(params).pin_model
     data = model.createData()
     walk = solve_gait(params, default_gait(), rate_hz).walk
@@ -75,7 +88,7 @@ def pinocchio_floor(params, rate_hz: float, repeats: int) -> float:
             pin.rnea(model, data, q[i], v[i], a[i])
             pin.centerOfMass(model, data, q[i])
 
-    return median_time(floor, repeats)
+    return floor
 
 
 def http_times(rates, repeats: int) -> dict[float, float]:
@@ -151,8 +164,11 @@ def main() -> int:
     rates = (100.0, 1000.0)
     http = http_times(rates, max(3, args.repeats // 2))
     for rate in rates:
-        solve = median_time(lambda rate=rate: solve_gait(params, gait, rate), args.repeats)
-        floor = pinocchio_floor(params, rate, args.repeats)
+        solve, floor = interleaved_medians(
+            lambda rate=rate: solve_gait(params, gait, rate),
+            pinocchio_floor(params, rate),
+            args.repeats,
+        )
         n = round(gait.duration_s * rate) + 1
         print(
             f"walk {rate:6.0f} Hz ({n} samples): solve {solve * 1e3:7.1f} ms | pinocchio floor "
