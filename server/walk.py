@@ -20,6 +20,7 @@ and a landing foot arrives, and a leaving foot departs, with its contact edge at
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,6 +41,12 @@ FLAT_LANDING_RAD = np.radians(2.0)
 # A sole point counts as below the ground deeper than this: a spline that brings a foot to
 # rest on the ground can graze it by a few micrometres on the way.
 GROUND_TOLERANCE_M = 1e-4
+# The swing foot's clearance is checked and lifted on a grid of its own, whatever the output
+# rate: 50 Hz, and at least 64 points per sub-interval, so a fast gait is sampled as finely
+# relative to its motion. Between its points the sole's lowest height is off by about
+# (spacing)² × its vertical acceleration / 8: under 0.03 mm for Table 4-1 (checked at 2 kHz).
+CLEARANCE_GRID_HZ = 50.0
+CLEARANCE_GRID_MIN_POINTS = 64
 LEG_COLUMNS = {
     side: tuple(JOINT_NAMES.index(f"{side}_{joint}") for joint in ("hip", "knee", "ankle"))
     for side in SIDES
@@ -496,28 +503,43 @@ class WalkSolver:
             )
             hip[segment_rows], hip_d[segment_rows], hip_dd[segment_rows] = hang[:3]
             pelvis[segment_rows], pelvis_d[segment_rows], pelvis_dd[segment_rows] = hang[3:]
-            # Where the swing sole stays above the ground nothing is lifted: found for the
-            # whole segment at once (a lift moves only its own sub-interval's swing leg).
-            _, _, lowest, _, _ = self._swing_sole(other(stance), hang[0], hang[3], q[segment_rows])
+            # The swing sole's clearance is found on a grid of its own, whatever the output
+            # rate, so the walk does not depend on how it is sampled (a lift found on the
+            # samples differed with the rate, and a coarse rate missed grazes between them).
+            grid, lowest_on_grid, grid_hang, grid_q = self._swing_on_grid(
+                stance, segment.stance_x, knot_t[knots], knots_q[knots][:, LEGS], v
+            )
             for k in range(ka, kb):
                 # One sub-interval at a time, so the lift is local and every knot is kept.
-                rows = _rows_of(interval, k, k + 1)
-                sub = slice(rows.start - segment_rows.start, rows.stop - segment_rows.start)
-                if rows.stop - rows.start < 3 or lowest[sub].min() >= -GROUND_TOLERANCE_M:
+                on_grid = slice(
+                    int(np.searchsorted(grid, knot_t[k], "left")),
+                    int(np.searchsorted(grid, knot_t[k + 1], "right")),
+                )
+                if lowest_on_grid[on_grid].min() >= -GROUND_TOLERANCE_M:
                     continue
-                lift = self._clear_the_ground(
+                lift, per_metre = self._ground_lift(
                     other(stance),
-                    hang[0][sub],
-                    hang[3][sub],
+                    grid_hang[0][on_grid],
+                    grid_hang[3][on_grid],
+                    (knot_t[k], knot_t[k + 1]),
+                    grid[on_grid],
+                    grid_q[on_grid],
+                )
+                if lift <= 0.0:
+                    continue
+                rows = _rows_of(interval, k, k + 1)
+                _apply_lift(
+                    lift,
+                    per_metre,
                     (knot_t[k], knot_t[k + 1]),
                     t[rows],
                     q,
                     qd,
                     qdd,
                     rows,
+                    swing=other(stance),
                 )
-                if lift > 0.0:
-                    clearance_lifts.append((spec.intervals[k].name, lift))
+                clearance_lifts.append((spec.intervals[k].name, lift))
             contact_kind[stance][segment_rows] = "flat"
             contact_x[stance][segment_rows] = segment.stance_x
             swing = other(stance)
@@ -565,19 +587,39 @@ class WalkSolver:
         lowest = ankle[:, 1] + _lowest_sole_drop(g, pitch)
         return ankle, pitch, lowest, beta_t, beta_s
 
-    def _clear_the_ground(self, swing, hip, pelvis, span, t, q, qd, qdd, rows) -> float:
-        """Lift a swing foot that the splines would drag through the ground; returns the lift.
+    def _swing_on_grid(self, stance: str, stance_x: float, knot_t, knot_legs, knot_v):
+        """A single support's legs, pelvis and swing sole on the clearance grid.
+
+        Returns the grid's times (every knot among them), the swing sole's lowest height,
+        the pelvis's `_hang_samples` and the joint positions (M, 7) there.
+        """
+        pieces = [
+            np.linspace(
+                t0,
+                t1,
+                max(CLEARANCE_GRID_MIN_POINTS, int(np.ceil((t1 - t0) * CLEARANCE_GRID_HZ))) + 1,
+            )
+            for t0, t1 in itertools.pairwise(knot_t)
+        ]
+        grid = np.unique(np.concatenate(pieces))
+        q, qd, qdd = (np.zeros((len(grid), len(JOINT_NAMES))) for _ in range(3))
+        q[:, LEGS], qd[:, LEGS], qdd[:, LEGS] = hermite.evaluate(knot_t, knot_legs, knot_v, grid)
+        hang = self._hang_samples(stance, stance_x, q, qd, qdd)
+        _, _, lowest, _, _ = self._swing_sole(other(stance), hang[0], hang[3], q)
+        return grid, lowest, hang, q
+
+    def _ground_lift(self, swing, hip, pelvis, span, t, q) -> tuple[float, np.ndarray]:
+        """How far to lift a swing foot that the splines would drag through the ground.
 
         The swing leg's joints get δq·k·s(τ), with δq the joint change that raises the ankle
         by 1 m keeping its x and the foot's pitch (at the deepest point) and
         s(τ) = (4τ(1 − τ))³ over the sub-interval `span`, zero at both ends with its first
         two derivatives, so the walk stays C² there and every critical point keeps its posture.
+        Found at the times `t` (the clearance grid): returns k [m] and δq (3,) [rad/m].
         """
         columns = list(LEG_COLUMNS[swing])
-        local = q[rows].copy()
+        local = q.copy()
         _, _, lowest, beta_t, beta_s = self._swing_sole(swing, hip, pelvis, local)
-        if len(t) < 3 or lowest.min() >= -GROUND_TOLERANCE_M:
-            return 0.0
         g = self.geometry[swing]
         i = int(np.argmin(lowest))
         e_t = np.array([-np.cos(beta_t[i]), np.sin(beta_t[i])])
@@ -596,14 +638,7 @@ class WalkSolver:
                 f"the {swing} foot drags through the ground at t = {t[i]:.2f} s and its leg is "
                 f"straight there, so it cannot be lifted clear"
             ) from None
-        t0, t1 = span
-        tau = (t - t0) / (t1 - t0)
-        bump = (4 * tau * (1 - tau)) ** 3
-        bump_d = 3 * (4 * tau * (1 - tau)) ** 2 * 4 * (1 - 2 * tau) / (t1 - t0)
-        bump_dd = (
-            6 * (4 * tau * (1 - tau)) * (4 * (1 - 2 * tau)) ** 2
-            - 3 * (4 * tau * (1 - tau)) ** 2 * 8
-        ) / (t1 - t0) ** 2
+        bump = _bump(span, t)[0]
         lift = 0.0
         for _ in range(8):
             below = (lowest < -GROUND_TOLERANCE_M / 2) & (bump > 0.05)
@@ -613,10 +648,7 @@ class WalkSolver:
             lift += step
             local[:, columns] += step * bump[:, None] * per_metre
             _, _, lowest, _, _ = self._swing_sole(swing, hip, pelvis, local)
-        q[rows, columns] = local[:, columns]
-        qd[rows, columns] += lift * bump_d[:, None] * per_metre
-        qdd[rows, columns] += lift * bump_dd[:, None] * per_metre
-        return lift
+        return lift, per_metre
 
     def _hang_samples(self, stance: str, sole_x: float, q, qd, qdd):
         """Pelvis placement and its rates over samples, the stance foot flat and still."""
@@ -801,6 +833,27 @@ class WalkSolver:
                     f"interval '{spec.intervals[walk.interval[i]].name}': the {side} sole goes "
                     f"{-lowest[i] * 1000:.1f} mm below the ground at t = {walk.t[i]:.2f} s"
                 )
+
+
+def _bump(span: tuple[float, float], t: np.ndarray) -> tuple[np.ndarray, ...]:
+    """s(τ) = (4τ(1 − τ))³ over `span` and its first two time derivatives at `t`."""
+    t0, t1 = span
+    tau = (t - t0) / (t1 - t0)
+    bump = (4 * tau * (1 - tau)) ** 3
+    bump_d = 3 * (4 * tau * (1 - tau)) ** 2 * 4 * (1 - 2 * tau) / (t1 - t0)
+    bump_dd = (
+        6 * (4 * tau * (1 - tau)) * (4 * (1 - 2 * tau)) ** 2 - 3 * (4 * tau * (1 - tau)) ** 2 * 8
+    ) / (t1 - t0) ** 2
+    return bump, bump_d, bump_dd
+
+
+def _apply_lift(lift, per_metre, span, t, q, qd, qdd, rows, swing: str) -> None:
+    """Add the swing leg's lift k·δq·s(τ) and its rates to the samples `rows` (times `t`)."""
+    columns = list(LEG_COLUMNS[swing])
+    bump, bump_d, bump_dd = _bump(span, t)
+    q[rows, columns] += lift * bump[:, None] * per_metre
+    qd[rows, columns] += lift * bump_d[:, None] * per_metre
+    qdd[rows, columns] += lift * bump_dd[:, None] * per_metre
 
 
 def _rows_of(interval: np.ndarray, first: int, stop: int) -> slice:

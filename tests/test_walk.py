@@ -106,6 +106,41 @@ def test_no_sole_goes_below_the_ground(params, solution):
             assert lowest > -1e-4
 
 
+@pytest.mark.parametrize("rate_hz", [5.0, 10.0, 37.0])
+def test_the_walk_does_not_depend_on_its_sampling_rate(params, fine, rate_hz):
+    """The swing foot's clearance is found on a grid of its own, so a coarse walk is the
+    fine one at its samples, swing lift included (5 and 10 Hz used to be refused: a lift
+    found on the samples missed a graze between them)."""
+    coarse = solve_gait(params, default_gait(), rate_hz)
+    assert coarse.summary["swing_lifts_m"] == fine.summary["swing_lifts_m"]
+    assert coarse.summary["swing_lifts_m"]  # Table 4-1's stop phase needs one
+    # Samples of the coarse walk that are samples of the 1 kHz walk too.
+    in_ms = coarse.walk.t * 1000.0
+    rows = np.flatnonzero(np.abs(in_ms - np.round(in_ms)) < 1e-6)
+    fine_rows = np.round(in_ms[rows]).astype(int)
+    assert len(rows) >= 32
+    for name in ("q", "qd", "qdd"):
+        np.testing.assert_allclose(
+            getattr(coarse.walk, name)[rows], getattr(fine.walk, name)[fine_rows], atol=1e-9
+        )
+    np.testing.assert_allclose(coarse.base[rows], fine.base[fine_rows], atol=1e-9)
+
+
+def test_a_swing_sole_between_the_samples_stays_above_the_ground(params):
+    """The lifted swing foot checked at 2 kHz, forty times the clearance grid's rate: its sole
+    stays above −0.1 mm between the grid's points too (pinocchio FK)."""
+    dense = solve_gait(params, default_gait(), 2000.0)
+    sole = params.sole
+    corners = [
+        np.array([sx * sole.length_m / 2, sy * sole.width_m / 2, 0.0])
+        for sx in (-1, 1)
+        for sy in (-1, 1)
+    ]
+    stop = [i for i, name in enumerate(dense.phase) if name == "stop: right foot lands"]
+    for pose in frame_positions(params, dense, "right_sole", np.array(stop[::5])):
+        assert min(pose.act(c)[2] for c in corners) > -1e-4
+
+
 def test_feet_field_is_the_sole_frames(params, solution):
     """`feet` holds the world position of each sole frame, as pinocchio computes it."""
     rows = np.arange(0, len(solution.walk.t), 97)
