@@ -28,12 +28,11 @@ def _freeze_startup_objects() -> None:
     """
     import gc
 
-    from robot_description import default_parameters as robot
     from server.gait_spec import default_gait
     from server.scene import SCENE_RATE_HZ
     from server.solver import solve_gait
 
-    solve_gait(robot(), default_gait(), SCENE_RATE_HZ)
+    solve_gait(default_parameters(), default_gait(), SCENE_RATE_HZ)
     gc.collect()
     gc.freeze()
 

@@ -446,20 +446,17 @@ class Session:
 
     def _solve(self, params: RobotParameters, gait: GaitSpec) -> None:
         with self._edits.slots:
-            self._solve_and_show(params, gait)
+            try:
+                self._solve_and_show(params, gait)
+            finally:
+                # A lone edit's answer goes out now, not at viser's next message window
+                # (1/60 s). Under a class's storm of edits the windows batch the messages
+                # instead: flushing every answer then lengthened the slowest edits
+                # (30 sessions, p95 137–219 ms against 145 ms without).
+                if self._edits.alone:
+                    self.client.flush()
 
     def _solve_and_show(self, params: RobotParameters, gait: GaitSpec) -> None:
-        try:
-            self._solve_and_show_unflushed(params, gait)
-        finally:
-            # A lone edit's answer goes out now, not at viser's next message window (1/60 s).
-            # Under a class's storm of edits the windows batch the messages instead: flushing
-            # every answer then lengthened the slowest edits (30 sessions, p95 137–219 ms
-            # against 145 ms without).
-            if self._edits.alone:
-                self.client.flush()
-
-    def _solve_and_show_unflushed(self, params: RobotParameters, gait: GaitSpec) -> None:
         started = time.perf_counter()
         try:
             solution = solve_gait(params, gait, SCENE_RATE_HZ)
