@@ -91,14 +91,19 @@ def test_in_double_support_each_foot_keeps_its_contact_edge_on_the_ground(params
                 assert point[0] == pytest.approx(contact.edge_x, abs=1e-9)
 
 
-def test_no_sole_goes_below_the_ground(params, solution):
-    """Every corner of both soles stays above z = −0.1 mm all walk (pinocchio FK)."""
+def sole_corners(params) -> list[np.ndarray]:
+    """The four corners of a sole, in its sole frame."""
     sole = params.sole
-    corners = [
+    return [
         np.array([sx * sole.length_m / 2, sy * sole.width_m / 2, 0.0])
         for sx in (-1, 1)
         for sy in (-1, 1)
     ]
+
+
+def test_no_sole_goes_below_the_ground(params, solution):
+    """Every corner of both soles stays above z = −0.1 mm all walk (pinocchio FK)."""
+    corners = sole_corners(params)
     rows = np.arange(0, len(solution.walk.t), 3)
     for side in SIDES:
         for pose in frame_positions(params, solution, f"{side}_sole", rows):
@@ -130,12 +135,7 @@ def test_a_swing_sole_between_the_samples_stays_above_the_ground(params):
     """The lifted swing foot checked at 2 kHz, forty times the clearance grid's rate: its sole
     stays above −0.1 mm between the grid's points too (pinocchio FK)."""
     dense = solve_gait(params, default_gait(), 2000.0)
-    sole = params.sole
-    corners = [
-        np.array([sx * sole.length_m / 2, sy * sole.width_m / 2, 0.0])
-        for sx in (-1, 1)
-        for sy in (-1, 1)
-    ]
+    corners = sole_corners(params)
     stop = [i for i, name in enumerate(dense.phase) if name == "stop: right foot lands"]
     for pose in frame_positions(params, dense, "right_sole", np.array(stop[::5])):
         assert min(pose.act(c)[2] for c in corners) > -1e-4
