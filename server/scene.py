@@ -45,11 +45,15 @@ from server.gait_spec import GaitSpec, default_gait, gait_from_dict
 from server.repair_panel import RepairPanel
 from server.solver import GaitSolution, release_free_memory, solve_gait
 
-SCENE_RATE_HZ = 100.0
+# The scene's walks are solved at 50 Hz: the walk is the same at every rate (its samples
+# are the 1 kHz walk's), 50 Hz is more than the 30 frames a second it is shown at, and
+# half the samples of 100 Hz make a class's edits answer sooner (tests/test_walk.py checks
+# the readout's margin, torque and power against the 1 kHz walk's).
+SCENE_RATE_HZ = 50.0
 FRAME_PERIOD_S = 1.0 / 30.0
 # The share of the process's time playback may take to pose every session's scene.
 POSE_SHARE = 0.5
-POSE_SHARE_WHILE_EDITING = 0.25
+POSE_SHARE_WHILE_EDITING = 0.15
 SOLVE_SLOTS = 1  # walks solved at once for the scene (see EditTracker)
 MEMORY_RELEASE_DELAY_S = 1.0  # after a tab leaves: its threads end within this time
 PLOT_PERIOD_S = 1.0  # plot cursors: a browser without a GPU redraws seven charts slowly
@@ -213,7 +217,9 @@ class RobotView:
             for side in ("left", "right")
         }
         self.show_forces = False
-        self._polygon_key: tuple | None = None
+        self._polygon: Any = None
+        self._polygon_vertices: np.ndarray | None = None  # the walk's array it shows
+        self._trail: Any = None
         self._frame = 0
         self._before: list[Any] = []
         self._com_line: Any = None
@@ -272,6 +278,35 @@ class RobotView:
             ),
         ]
 
+    def _line(
+        self, handle: Any, name: str, segments: np.ndarray, colour: tuple, thickness: float
+    ) -> Any:
+        """Draw line segments (S, 2, 3) at `name`, moving the existing handle's points if
+        it has as many segments: a new scene node costs the server several times more
+        (viser resolves a new handle's property types) and the browser a new object."""
+        if handle is not None and handle.points.shape == segments.shape:
+            handle.points = segments
+            return handle
+        return self.scene.add_line_segments(name, segments, colors=colour, thickness=thickness)
+
+    def _show_polygon(self, polygon: np.ndarray, colour: tuple[int, int, int]) -> None:
+        """The support polygon, filled in its margin's colour.
+
+        The colour follows the margin every frame while the polygon changes only when a
+        foot lands or lifts: a colour change is a property update, a new polygon a mesh."""
+        if len(polygon) < 3:
+            return
+        if self._polygon is not None and self._polygon_vertices is polygon:
+            if self._polygon.color != colour:
+                self._polygon.color = colour
+            return
+        vertices = np.concatenate([polygon, np.full((len(polygon), 1), 0.0015)], axis=1)
+        faces = np.array([[0, k, k + 1] for k in range(1, len(polygon) - 1)])
+        self._polygon = self.scene.add_mesh_simple(
+            "/support_polygon", vertices, faces, color=colour, opacity=0.6, side="double"
+        )
+        self._polygon_vertices = polygon
+
     def show(self, solution: GaitSolution, i: int) -> None:
         """Pose the robot and the markers at sample i."""
         base = solution.base[i]
@@ -282,15 +317,15 @@ class RobotView:
             zmp, com = solution.zmp[i], solution.com[i]
             self.zmp.position = (zmp[0], zmp[1], 0.003)
             self.com.position = (com[0], com[1], 0.003)
-            # The line from the CoM down to the ground moves with the CoM; it is redrawn
-            # only when the CoM's height changes by a millimetre (a frame's position costs
-            # far less than a new line).
+            # The line from the CoM down to the ground moves with the CoM; its length is
+            # updated only when the CoM's height changes by a millimetre.
             height_mm = round(1000 * com[2])
             if height_mm != self._com_line_mm:
-                self._com_line = self.scene.add_line_segments(
+                self._com_line = self._line(
+                    self._com_line,
                     "/com_line",
                     np.array([[(0.0, 0.0, 0.0), (0.0, 0.0, -height_mm / 1000)]]),
-                    colors=(40, 90, 220),
+                    colour=(40, 90, 220),
                     thickness=0.0015,
                 )
                 self._com_line_mm = height_mm
@@ -300,22 +335,14 @@ class RobotView:
             self._frame += 1
             if len(trail) > 1 and self._frame % 3 == 0:  # the trail at 10 Hz is smooth enough
                 pts = np.concatenate([trail, np.full((len(trail), 1), 0.002)], axis=1)
-                self.scene.add_line_segments(
+                self._trail = self._line(
+                    self._trail,
                     "/zmp_trail",
                     np.stack([pts[:-1], pts[1:]], axis=1),
-                    colors=(220, 40, 40),
+                    colour=(220, 40, 40),
                     thickness=0.003,
                 )
-            polygon = solution.support_polygon[i]
-            colour = margin_colour(solution.margin[i])
-            key = (polygon.tobytes(), colour)
-            if key != self._polygon_key and len(polygon) >= 3:
-                vertices = np.concatenate([polygon, np.full((len(polygon), 1), 0.0015)], axis=1)
-                faces = np.array([[0, k, k + 1] for k in range(1, len(polygon) - 1)])
-                self.scene.add_mesh_simple(
-                    "/support_polygon", vertices, faces, color=colour, opacity=0.6, side="double"
-                )
-                self._polygon_key = key
+            self._show_polygon(solution.support_polygon[i], margin_colour(solution.margin[i]))
             for side, box in self.soles.items():
                 touching = solution.walk.contact_kind[side][i] != ""
                 box.visible = touching

@@ -129,3 +129,50 @@ def test_edits_of_many_sessions_are_solved_one_at_a_time_and_all_arrive(workbenc
 
     asyncio.run(run())
     assert 1 <= most[0] <= scene.SOLVE_SLOTS
+
+
+def test_the_scene_markers_follow_the_walk_and_keep_their_nodes(workbench):
+    """Frame by frame across a foot's landing, the support polygon shows that sample's
+    polygon in its margin's colour, the CoM line and the ZMP trail are those of the sample,
+    and the trail and the polygon (while it stays the same) keep their scene nodes."""
+    import numpy as np
+
+    from server.scene import SCENE_RATE_HZ, margin_colour
+
+    async def run() -> None:
+        client, _, client_id = await _open(workbench)
+        try:
+            session = workbench.sessions[client_id]
+            session.playing = False
+            await asyncio.sleep(0.3)  # playback has posed its last frame
+            s, view = session.solution, session.view
+            polygons = s.support_polygon
+            # A support change well after the first 3 s, so the trail has its full length.
+            change = next(
+                i
+                for i in range(int(4 * SCENE_RATE_HZ), len(polygons) - 1)
+                if polygons[i + 1] is not polygons[i]
+            )
+            trails, polygon_nodes = [], {}  # the handles themselves: an id can be reused
+            for i in range(change - 12, change + 12):
+                view.show(s, i)
+                expected = polygons[i]
+                np.testing.assert_allclose(view._polygon.vertices[:, :2], expected, atol=1e-6)
+                assert tuple(view._polygon.color) == margin_colour(s.margin[i])
+                polygon_nodes.setdefault(id(expected), []).append(view._polygon)
+                np.testing.assert_allclose(view._com_line.position, s.com[i], atol=1e-6)
+                height = view._com_line.points[0, 1, 2]
+                assert height == pytest.approx(-round(1000 * s.com[i, 2]) / 1000, abs=1e-6)
+                if view._frame % 3 == 0:  # the frames that redraw the trail
+                    start = max(0, i - int(3.0 * SCENE_RATE_HZ))
+                    zmp = s.zmp[start : i + 1 : 3]
+                    np.testing.assert_allclose(view._trail.points[:, 0, :2], zmp[:-1], atol=1e-6)
+                    np.testing.assert_allclose(view._trail.points[:, 1, :2], zmp[1:], atol=1e-6)
+                    trails.append(view._trail)
+            assert len(trails) >= 4 and all(trail is trails[0] for trail in trails)
+            assert len(polygon_nodes) >= 2  # the change was crossed
+            assert all(all(n is nodes[0] for n in nodes) for nodes in polygon_nodes.values())
+        finally:
+            await client.close()
+
+    asyncio.run(run())

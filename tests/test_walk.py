@@ -131,6 +131,22 @@ def test_the_walk_does_not_depend_on_its_sampling_rate(params, fine, rate_hz):
     np.testing.assert_allclose(coarse.base[rows], fine.base[fine_rows], atol=1e-9)
 
 
+def test_the_scenes_rate_resolves_the_walks_summary(params, fine):
+    """The scene solves at SCENE_RATE_HZ (fewer samples, so a class's edits answer sooner);
+    its readout stays that of the 1 kHz walk: the minimum margin within 0.05 mm, the ZMP's
+    time inside within 1 %, every peak torque within 0.1 % and peak power within 10 %
+    (power peaks are narrow: 6 % at 50 Hz, 3 % at 100 Hz)."""
+    from server.scene import SCENE_RATE_HZ
+
+    scene, want = solve_gait(params, default_gait(), SCENE_RATE_HZ).summary, fine.summary
+    assert scene["min_margin_m"] == pytest.approx(want["min_margin_m"], abs=5e-5)
+    assert scene["zmp_inside_fraction"] == pytest.approx(want["zmp_inside_fraction"], abs=0.01)
+    for name in JOINT_NAMES:
+        torque, power = scene["max_abs_torque_nm"][name], scene["max_abs_power_w"][name]
+        assert torque == pytest.approx(want["max_abs_torque_nm"][name], rel=1e-3)
+        assert power == pytest.approx(want["max_abs_power_w"][name], rel=0.10)
+
+
 def test_a_swing_sole_between_the_samples_stays_above_the_ground(params):
     """The lifted swing foot checked at 2 kHz, forty times the clearance grid's rate: its sole
     stays above −0.1 mm between the grid's points too (pinocchio FK)."""
