@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_load import EDIT_VALUES, WorkbenchProcess, free_port, open_sessions
+from bench_load import EDIT_VALUES, WorkbenchProcess, descendants, free_port, open_sessions
 from viser_client import ViserClient, percentile
 
 RATIO_TARGET = 1.5
@@ -96,16 +96,16 @@ async def trivial_latencies(edits: int, flush: bool) -> list[float]:
 
 
 def viser_port(server: WorkbenchProcess) -> int:
-    """The workbench's own viser port: the other socket its process listens on (from ss)."""
+    """A viser port of the workbench: a socket its scene processes listen on (from ss)."""
     out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, check=True).stdout
+    tree = {server.pid, *descendants(server.pid)}
     ports = {
         int(port)
         for line in out.splitlines()
-        if f"pid={server.pid}," in line
+        if any(f"pid={pid}," in line for pid in tree)
         for port in re.findall(r"127\.0\.0\.1:(\d+)", line)
     }
-    (port,) = ports - {server.port}
-    return port
+    return min(ports - {server.port})
 
 
 async def workbench_latencies(edits: int) -> tuple[list[float], list[float]]:

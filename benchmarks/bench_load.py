@@ -101,22 +101,28 @@ def sample_process(pid: int) -> ProcessSample:
 
 
 def session_threads(pid: int) -> int | None:
-    """Threads named `solve-*` or `joint-loop` (two per session) in the process, or None.
+    """Threads named `solve-*` or `joint-loop` (two per session) in the process and its
+    descendants (the scene processes), or None.
 
     Python threads' names are not the kernel's, so they are read from outside with
     `py-spy dump` (ptrace; None when py-spy is missing or not permitted).
     """
     py_spy = shutil.which("py-spy") or str(Path(sys.executable).parent / "py-spy")
-    try:
-        out = subprocess.run(
-            [py_spy, "dump", "--pid", str(pid)], capture_output=True, text=True, timeout=30
-        )
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-    if out.returncode != 0:
-        return None
-    names = re.findall(r'^Thread \d+ \([^)]*\): "([^"]*)"', out.stdout, flags=re.MULTILINE)
-    return sum(1 for name in names if name.startswith("solve-") or name == "joint-loop")
+    count = 0
+    for index, one in enumerate([pid, *descendants(pid)]):
+        try:
+            out = subprocess.run(
+                [py_spy, "dump", "--pid", str(one)], capture_output=True, text=True, timeout=30
+            )
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        if out.returncode != 0:
+            if index == 0:
+                return None
+            continue  # a child that has just ended, or is no Python process
+        names = re.findall(r'^Thread \d+ \([^)]*\): "([^"]*)"', out.stdout, flags=re.MULTILINE)
+        count += sum(1 for name in names if name.startswith("solve-") or name == "joint-loop")
+    return count
 
 
 class WorkbenchProcess:

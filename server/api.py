@@ -13,7 +13,7 @@ import functools
 import math
 import re
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from importlib import resources
 from typing import Annotated, Any, Literal
 
@@ -542,12 +542,13 @@ def _static_dir():
     return resources.files("web_static")
 
 
-def create_app(scene_port: int | None = None) -> FastAPI:
+def create_app(scene_ports: Sequence[int] = ()) -> FastAPI:
     """The workbench's FastAPI application: API, OpenAPI docs and the page at `/`.
 
     Args:
-        scene_port: Port of the in-process viser server whose scene the page embeds
-            (relayed at `/viser/`); None serves the API without the scene.
+        scene_ports: Ports of the viser servers whose scene the page embeds (relayed at
+            `/viser/`, each new tab to the server with the fewest); none serves the API
+            without the scene.
     """
     app = FastAPI(
         title="Biped Workbench",
@@ -689,9 +690,9 @@ def create_app(scene_port: int | None = None) -> FastAPI:
     def index() -> FileResponse:
         return FileResponse(str(_static_dir().joinpath("index.html")), media_type="text/html")
 
-    if scene_port is not None:
+    if scene_ports:
         from server.viser_proxy import viser_router
 
-        app.include_router(viser_router(scene_port))
+        app.include_router(viser_router(scene_ports))
     app.mount("/static", StaticFiles(directory=str(_static_dir())), name="static")
     return app

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import socket
+import os
 import sys
 from pathlib import Path
 
@@ -15,8 +15,11 @@ from robot_description import (
 )
 from server import __version__
 
+# Scene processes `serve` starts: one per core, at most two (each idles at about 340 MiB).
+SCENE_PROCESSES = max(1, min(2, os.cpu_count() or 1))
 
-def _freeze_startup_objects() -> None:
+
+def freeze_startup_objects() -> None:
     """Solve the default walk once, then keep what exists from the collector's full scans.
 
     Under a class's load the cyclic garbage collector's full collections paused every
@@ -41,15 +44,12 @@ def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from server.api import create_app
-    from server.scene import Workbench
+    from server.scene_processes import SceneProcesses
 
-    # The scene's own server binds the same host as the page (it is relayed at /viser/).
-    with socket.socket() as probe:
-        probe.bind((args.host, 0))
-        scene_port = probe.getsockname()[1]
-    workbench = Workbench(host=args.host, port=scene_port)
-    app = create_app(scene_port=workbench.port)
-    _freeze_startup_objects()
+    # The scene's own servers bind the same host as the page (they are relayed at /viser/).
+    scenes = SceneProcesses(args.host, SCENE_PROCESSES)
+    app = create_app(scene_ports=scenes.ports)
+    freeze_startup_objects()
     shown_host = "localhost" if args.host in ("127.0.0.1", "localhost") else args.host
     print(f"Biped Workbench {__version__}: open http://{shown_host}:{args.port}/", flush=True)
     try:
@@ -59,7 +59,7 @@ def _serve(args: argparse.Namespace) -> int:
             app, host=args.host, port=args.port, log_level="warning", ws_per_message_deflate=False
         )
     finally:
-        workbench.stop()
+        scenes.stop()
     return 0
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+from collections.abc import Sequence
 from pathlib import Path
 
 import viser
@@ -21,11 +22,14 @@ from websockets.typing import Subprotocol
 PREFIX = "/viser"
 
 
-def viser_router(viser_port: int) -> APIRouter:
-    """Routes for the embedded scene: the client page and its websocket relay."""
+def viser_router(viser_ports: Sequence[int]) -> APIRouter:
+    """Routes for the embedded scene: the client page and its websocket relay.
+
+    Each browser tab's websocket goes to the viser server relaying the fewest tabs.
+    """
     router = APIRouter()
     client_page = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
-    upstream_url = f"ws://127.0.0.1:{viser_port}"
+    tabs = dict.fromkeys(viser_ports, 0)  # tabs relayed to each port (one event loop: no lock)
 
     @router.get(f"{PREFIX}/", include_in_schema=False)
     def page() -> HTMLResponse:
@@ -42,41 +46,51 @@ def viser_router(viser_port: int) -> APIRouter:
             for p in browser.headers.get("sec-websocket-protocol", "").split(",")
             if p.strip()
         ]
+        port = min(tabs, key=tabs.__getitem__)
+        tabs[port] += 1
         try:
-            upstream = await websockets.connect(
-                upstream_url,
-                subprotocols=[Subprotocol(p) for p in requested] or None,
-                max_size=None,
-            )
-        except OSError:
-            await browser.close(code=1011)
-            return
-        await browser.accept(subprotocol=upstream.subprotocol)
-
-        async def browser_to_viser() -> None:
-            while True:
-                message = await browser.receive()
-                if message["type"] == "websocket.disconnect":
-                    return
-                data = message.get("bytes")
-                await upstream.send(data if data is not None else message.get("text", ""))
-
-        async def viser_to_browser() -> None:
-            async for data in upstream:
-                if isinstance(data, bytes):
-                    await browser.send_bytes(data)
-                else:
-                    await browser.send_text(data)
-
-        tasks = [asyncio.create_task(browser_to_viser()), asyncio.create_task(viser_to_browser())]
-        try:
-            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            await _relay(browser, f"ws://127.0.0.1:{port}", requested)
         finally:
-            for task in tasks:
-                task.cancel()
-            with contextlib.suppress(Exception):
-                await upstream.close()
-            with contextlib.suppress(WebSocketDisconnect, RuntimeError):
-                await browser.close()
+            tabs[port] -= 1
 
     return router
+
+
+async def _relay(browser: WebSocket, upstream_url: str, requested: list[str]) -> None:
+    """Pass one tab's websocket messages both ways until either side closes."""
+    try:
+        upstream = await websockets.connect(
+            upstream_url,
+            subprotocols=[Subprotocol(p) for p in requested] or None,
+            max_size=None,
+        )
+    except OSError:
+        await browser.close(code=1011)
+        return
+    await browser.accept(subprotocol=upstream.subprotocol)
+
+    async def browser_to_viser() -> None:
+        while True:
+            message = await browser.receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            data = message.get("bytes")
+            await upstream.send(data if data is not None else message.get("text", ""))
+
+    async def viser_to_browser() -> None:
+        async for data in upstream:
+            if isinstance(data, bytes):
+                await browser.send_bytes(data)
+            else:
+                await browser.send_text(data)
+
+    tasks = [asyncio.create_task(browser_to_viser()), asyncio.create_task(viser_to_browser())]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in tasks:
+            task.cancel()
+        with contextlib.suppress(Exception):
+            await upstream.close()
+        with contextlib.suppress(WebSocketDisconnect, RuntimeError):
+            await browser.close()

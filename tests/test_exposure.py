@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -12,6 +13,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+from server.cli import SCENE_PROCESSES
 
 
 def _command() -> list[str]:
@@ -24,16 +27,37 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
+def _process_tree(pid: int) -> list[int]:
+    """The process and every process below it (serve's scene processes), from /proc."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            children.setdefault(int(stat[stat.rindex(")") + 2 :].split()[1]), []).append(
+                int(entry.name)
+            )
+    tree, todo = [], [pid]
+    while todo:
+        tree.append(todo.pop())
+        todo.extend(children.get(tree[-1], []))
+    return tree
+
+
 def _listening(pid: int) -> set[tuple[str, int]]:
-    """(address, port) of every TCP socket the process listens on, from /proc."""
+    """(address, port) of every TCP socket the process or its descendants listen on."""
     inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        try:
-            target = os.readlink(fd)
-        except OSError:
-            continue
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
+    for one in _process_tree(pid):
+        with contextlib.suppress(OSError):  # a process that ended meanwhile
+            for fd in Path(f"/proc/{one}/fd").iterdir():
+                try:
+                    target = os.readlink(fd)
+                except OSError:
+                    continue
+                if target.startswith("socket:["):
+                    inodes.add(target[8:-1])
     found = set()
     for table in ("tcp", "tcp6"):
         for line in Path(f"/proc/{pid}/net/{table}").read_text().splitlines()[1:]:
@@ -61,10 +85,10 @@ def _serve_and_list(extra: list[str]) -> tuple[int, set[tuple[str, int]]]:
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 180  # the scene processes warm up before the app listens
         while True:
             sockets = _listening(process.pid)
-            if len(sockets) >= 2 and any(p == port for _, p in sockets):
+            if len(sockets) >= 1 + SCENE_PROCESSES and any(p == port for _, p in sockets):
                 return port, sockets
             assert process.poll() is None, "serve exited"
             assert time.monotonic() < deadline, f"listening only on {sockets}"
@@ -80,8 +104,9 @@ def _serve_and_list(extra: list[str]) -> tuple[int, set[tuple[str, int]]]:
 
 @pytest.mark.parametrize(("extra", "host"), [([], "127.0.0.1"), (["--host", "0.0.0.0"], "0.0.0.0")])
 def test_every_listening_socket_follows_the_host_setting(extra, host):
-    """Both listening sockets of serve (uvicorn's and viser's) bind 127.0.0.1 by default and 0.0.0.0 with --host 0.0.0.0."""
+    """Every listening socket of serve (uvicorn's, and each scene process's viser server)
+    binds 127.0.0.1 by default and 0.0.0.0 with --host 0.0.0.0."""
     port, sockets = _serve_and_list(extra)
     assert (host, port) in sockets
-    assert len(sockets) == 2, sockets
+    assert len(sockets) == 1 + SCENE_PROCESSES, sockets
     assert {address for address, _ in sockets} == {host}
