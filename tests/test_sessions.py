@@ -176,3 +176,61 @@ def test_the_scene_markers_follow_the_walk_and_keep_their_nodes(workbench):
             await client.close()
 
     asyncio.run(run())
+
+
+def test_the_relay_sends_each_new_tab_to_the_scene_with_the_fewest(workbench):
+    """Two scene servers behind the app's relay: two tabs land one on each, and after the
+    second leaves, the next tab goes where it left (not to the next scene in turn)."""
+    import socket
+
+    import uvicorn
+
+    from server.api import create_app
+
+    other = Workbench(host="127.0.0.1", port=0)
+    scenes = [workbench, other]
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    app = create_app(scene_ports=[s.port for s in scenes])
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+
+    async def tab() -> ViserClient:
+        client = ViserClient(f"ws://127.0.0.1:{port}/viser")
+        await client.connect()
+        await client.wait_ready(timeout_s=60)
+        return client
+
+    async def counts(total: int) -> list[int]:
+        """Tabs per scene once `total` are open (a tab registers once its panel is built)."""
+        deadline = time.monotonic() + 20
+        while sum(len(s.sessions) for s in scenes) != total and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        return [len(s.sessions) for s in scenes]
+
+    async def run() -> None:
+        assert await counts(0) == [0, 0]
+        first = await tab()
+        second = await tab()
+        try:
+            assert await counts(2) == [1, 1]
+            await second.close()
+            left = await counts(1)
+            assert sorted(left) == [0, 1]
+            third = await tab()  # not simply the next in turn: the scene the second left
+            assert await counts(2) == [1, 1]
+            await third.close()
+        finally:
+            await first.close()
+
+    try:
+        deadline = time.monotonic() + 30
+        while not server.started and time.monotonic() < deadline:
+            time.sleep(0.05)
+        asyncio.run(run())
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+        other.stop()
