@@ -36,8 +36,8 @@ chromium:
 test: install lint chromium
 	$(BIN)/pytest
 
-# Every benchmark, each figure beside its target; the soak runs 60 s (SOAK_SECONDS=180 for longer).
-SOAK_SECONDS ?= 60
+# Every benchmark, each figure beside its target; the soak runs 180 s (over 60 s memory still settles).
+SOAK_SECONDS ?= 180
 bench: install chromium
 	$(BIN)/python benchmarks/bench_all.py --soak-seconds $(SOAK_SECONDS)
 

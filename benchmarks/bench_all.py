@@ -3,12 +3,12 @@
 The walk solve against pinocchio's floor (`bench_walk.py`), the joint loop
 (`bench_joint_loop.py`), the scene's frames per second in Chromium (`bench_scene.py`), the
 edit-to-update latency against a bare viser round trip (`bench_latency.py`), 30 concurrent
-sessions (`bench_load.py`) and the soak (`bench_soak.py`, 60 s here; `--soak-seconds` to
+sessions (`bench_load.py`) and the soak (`bench_soak.py`, 180 s here; `--soak-seconds` to
 change). The benchmarks run one at a time, in their own processes, so none loads another.
 Exits 1 if any benchmark exited non-zero. `bench_walk.py` and `bench_scene.py` exit 0
 whatever their figures, so read their verdicts in their own lines.
 
-Run: python benchmarks/bench_all.py [--soak-seconds 60] [--skip scene]
+Run: python benchmarks/bench_all.py [--soak-seconds 180] [--skip scene]
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def benchmarks(soak_seconds: float) -> dict[str, list[str]]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--soak-seconds", type=float, default=60.0)
+    parser.add_argument("--soak-seconds", type=float, default=180.0)
     parser.add_argument("--skip", action="append", default=[], help="a benchmark to leave out")
     args = parser.parse_args()
     outcomes = {}
