@@ -24,7 +24,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_load import EDIT_VALUES, WorkbenchProcess, descendants, free_port, open_sessions
+from bench_load import EDIT_VALUES, WorkbenchProcess, free_port, open_sessions
+from harness import descendants
 from viser_client import ViserClient, percentile
 
 RATIO_TARGET = 1.5

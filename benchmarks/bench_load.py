@@ -29,7 +29,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from harness import free_port, wait_until_serving
+from harness import descendants, free_port, wait_until_serving
 from viser_client import ViserClient, percentile
 
 EDIT_FOLDER = "Critical point 4 — 32/25"
@@ -51,26 +51,6 @@ class ProcessSample:
     rss_bytes: int
     threads: int
     processes: int = 1
-
-
-def descendants(pid: int) -> list[int]:
-    """Every process below `pid`, so that work moved to a child process is still counted."""
-    children: dict[int, list[int]] = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-        except OSError:  # the process ended meanwhile
-            continue
-        ppid = int(stat[stat.rindex(")") + 2 :].split()[1])
-        children.setdefault(ppid, []).append(int(entry.name))
-    found, todo = [], [pid]
-    while todo:
-        for child in children.get(todo.pop(), []):
-            found.append(child)
-            todo.append(child)
-    return found
 
 
 def _sample_one(pid: int) -> tuple[float, int, int]:

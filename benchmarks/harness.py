@@ -1,4 +1,5 @@
-"""What the benchmarks, the browser tests and the screenshot share: Chromium and a free port."""
+"""What the benchmarks, the tests and the screenshot share: Chromium, a free port, a process's
+descendants."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import socket
 import subprocess
 import time
 import urllib.request
+from pathlib import Path
 
 # Debian's Chromium (`apt-get install chromium`), headless, without a GPU or a profile's
 # background traffic.
@@ -42,3 +44,23 @@ def wait_until_serving(url: str, process: subprocess.Popen, timeout_s: float = 6
             if time.monotonic() > deadline or process.poll() is not None:
                 raise RuntimeError(f"biped-workbench serve did not start at {url}") from None
             time.sleep(0.3)
+
+
+def descendants(pid: int) -> list[int]:
+    """Every process below `pid`, so that work moved to a child process is still counted."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:  # the process ended meanwhile
+            continue
+        ppid = int(stat[stat.rindex(")") + 2 :].split()[1])
+        children.setdefault(ppid, []).append(int(entry.name))
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found

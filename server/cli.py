@@ -15,7 +15,7 @@ from robot_description import (
 )
 from server import __version__
 
-# Scene processes `serve` starts: one per core, at most two (each idles at about 340 MiB).
+# Scene processes `serve` starts: one per core, at most two (each idles at about 330 MiB).
 SCENE_PROCESSES = max(1, min(2, os.cpu_count() or 1))
 
 

@@ -16,6 +16,10 @@ import pytest
 
 from server.cli import SCENE_PROCESSES
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+from harness import descendants
+
 
 def _command() -> list[str]:
     return [shutil.which("biped-workbench") or str(Path(sys.executable).parent / "biped-workbench")]
@@ -27,29 +31,10 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-def _process_tree(pid: int) -> list[int]:
-    """The process and every process below it (serve's scene processes), from /proc."""
-    children: dict[int, list[int]] = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            children.setdefault(int(stat[stat.rindex(")") + 2 :].split()[1]), []).append(
-                int(entry.name)
-            )
-    tree, todo = [], [pid]
-    while todo:
-        tree.append(todo.pop())
-        todo.extend(children.get(tree[-1], []))
-    return tree
-
-
 def _listening(pid: int) -> set[tuple[str, int]]:
     """(address, port) of every TCP socket the process or its descendants listen on."""
     inodes = set()
-    for one in _process_tree(pid):
+    for one in [pid, *descendants(pid)]:
         with contextlib.suppress(OSError):  # a process that ended meanwhile
             for fd in Path(f"/proc/{one}/fd").iterdir():
                 try:
